@@ -1,0 +1,5 @@
+//! One module per subcommand; each has `Args` (clap) and `run`.
+
+pub mod dbscan;
+pub mod eval;
+pub mod superpoints;

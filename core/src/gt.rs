@@ -1,0 +1,39 @@
+//! ScanNet benchmark ground-truth files: one integer per vertex, `nyu40_label * 1000 + instance`,
+//! 0 for unannotated vertices. Only evaluation reads these.
+
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use crate::{Error, Result};
+
+/// The GT value of a vertex of instance `instance` (0-based) with NYU40 class `nyu40`:
+/// `nyu40 * 1000 + instance + 1`, as FoundObj and ScanNet's exporters write it.
+pub fn gt_value(nyu40: u32, instance: u32) -> u32 {
+    nyu40 * 1000 + instance + 1
+}
+
+/// Reads a GT file (whitespace-separated integers, one per vertex).
+pub fn read_gt(path: &Path) -> Result<Vec<u32>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    text.split_ascii_whitespace()
+        .enumerate()
+        .map(|(i, tok)| {
+            tok.parse::<u32>().map_err(|_| {
+                Error::format(
+                    path,
+                    format!("value {} ({tok:?}) is not a non-negative integer", i + 1),
+                )
+            })
+        })
+        .collect()
+}
+
+/// Writes a GT file, one value per line.
+pub fn write_gt(path: &Path, values: &[u32]) -> Result<()> {
+    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+    let mut out = BufWriter::new(file);
+    for v in values {
+        writeln!(out, "{v}").map_err(|e| Error::io(path, e))?;
+    }
+    out.flush().map_err(|e| Error::io(path, e))
+}

@@ -1,0 +1,22 @@
+//! foundobj-core: the scene model and its files, geometry, superpoints, synthetic data,
+//! evaluation and the scoring kernels. Free of libtorch and tokio, so every process reuses it.
+
+pub mod csr;
+pub mod cutcost;
+pub mod dataset;
+pub mod dbscan;
+pub mod error;
+pub mod eval;
+pub mod gt;
+pub mod mesh;
+pub mod normals;
+pub mod ply;
+pub mod scene;
+pub mod scene_file;
+pub mod superpoints;
+pub mod synth;
+
+pub use csr::Csr;
+pub use error::{Error, Result};
+pub use mesh::Mesh;
+pub use scene::{Features, Scene};

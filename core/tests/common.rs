@@ -1,0 +1,17 @@
+//! Shared helpers for the integration tests of foundobj-core.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The reference fixtures: `$FOUNDOBJ_FIXTURES`, else `../shared/fixtures` beside the checkout.
+pub fn fixtures() -> PathBuf {
+    let dir = std::env::var_os("FOUNDOBJ_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures"));
+    assert!(
+        dir.join("README.md").is_file(),
+        "reference fixtures not found at {} (set FOUNDOBJ_FIXTURES)",
+        dir.display()
+    );
+    dir
+}
