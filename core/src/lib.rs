@@ -9,6 +9,7 @@ pub mod error;
 pub mod eval;
 pub mod gt;
 pub mod mesh;
+pub mod neighbours;
 pub mod normals;
 pub mod ply;
 pub mod scene;
