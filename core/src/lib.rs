@@ -11,7 +11,9 @@ pub mod gt;
 pub mod mesh;
 pub mod neighbours;
 pub mod normals;
+pub mod npy;
 pub mod ply;
+
 pub mod scene;
 pub mod scene_file;
 pub mod superpoints;

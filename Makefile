@@ -1,0 +1,37 @@
+# The commands a user types. Every target that builds runs the idempotent setup first.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+CARGO_ENV := . scripts/env.sh &&
+DEMO_DIR ?= data/demo
+
+.PHONY: setup build demo test lint bench fmt
+
+## Install the pinned libtorch into the cache (once; then a no-op).
+setup:
+	@scripts/setup.sh
+
+## Release build of every binary.
+build: setup
+	$(CARGO_ENV) cargo build --release --workspace
+
+## The main job: synthesise a small dataset, prepare it and print its statistics.
+demo: setup
+	$(CARGO_ENV) cargo build --release -p foundobj
+	target/release/foundobj synth scenes --out $(DEMO_DIR) --scenes 4 --seed 1
+	target/release/foundobj inspect $(DEMO_DIR)
+
+## The whole test suite (unit, integration, fixtures, CLI).
+test: setup
+	$(CARGO_ENV) cargo test --workspace --no-fail-fast
+
+## Formatting and lints, as CI would want them.
+lint: setup
+	cargo fmt --all -- --check
+	$(CARGO_ENV) cargo clippy --workspace --all-targets -- -D warnings
+
+## Criterion benchmarks of the kernels.
+bench: setup
+	$(CARGO_ENV) cargo bench --workspace
+
+fmt:
+	cargo fmt --all

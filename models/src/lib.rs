@@ -1,0 +1,3 @@
+//! foundobj-models: the networks, on libtorch through tch.
+
+pub mod device;
