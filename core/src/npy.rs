@@ -141,6 +141,8 @@ pub fn read_i64(path: &Path) -> Result<NpyArray<i64>> {
 mod tests {
     use super::*;
 
+    use npyz::WriterBuilder;
+
     fn write<T: npyz::Serialize + npyz::AutoSerialize + Copy>(
         path: &Path,
         shape: &[u64],
