@@ -37,3 +37,34 @@ pub fn write_gt(path: &Path, values: &[u32]) -> Result<()> {
     }
     out.flush().map_err(|e| Error::io(path, e))
 }
+
+/// The 18 NYU40 ids that the ScanNet instance benchmark evaluates (wall, floor and all other
+/// classes are void).
+pub const VALID_CLASS_IDS: [u32; 18] = [3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39];
+
+/// ScanNet's names of [`VALID_CLASS_IDS`], in the same order.
+pub const VALID_CLASS_NAMES: [&str; 18] = [
+    "cabinet",
+    "bed",
+    "chair",
+    "sofa",
+    "table",
+    "door",
+    "window",
+    "bookshelf",
+    "picture",
+    "counter",
+    "desk",
+    "curtain",
+    "refrigerator",
+    "shower curtain",
+    "toilet",
+    "sink",
+    "bathtub",
+    "otherfurniture",
+];
+
+/// Whether NYU40 id `nyu40` is one of the evaluated classes.
+pub fn is_valid_class(nyu40: u32) -> bool {
+    VALID_CLASS_IDS.contains(&nyu40)
+}
