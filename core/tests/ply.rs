@@ -143,3 +143,229 @@ fn missing_vertex_element_or_x() {
     );
     assert!(e.contains("no property x"), "{e}");
 }
+
+#[test]
+fn ascii_row_token_counts_and_bad_numbers() {
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0\n0 1 0\n3 0 1 2\n").as_bytes());
+    assert!(
+        e.contains("vertex 1 (line 11)") && e.contains("too few values"),
+        "{e}"
+    );
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0 7\n0 1 0\n3 0 1 2\n").as_bytes());
+    assert!(
+        e.contains("vertex 1 (line 11)") && e.contains("too many values"),
+        "{e}"
+    );
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0\n0 1x 0\n3 0 1 2\n").as_bytes());
+    assert!(
+        e.contains("vertex 2") && e.contains("\"1x\" is not a valid float"),
+        "{e}"
+    );
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0\n0 1 0\n3 0 1 2 0\n").as_bytes());
+    assert!(e.contains("face 0") && e.contains("too many values"), "{e}");
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n0 0 0\n").as_bytes());
+    assert!(
+        e.contains("line 14") && e.contains("more rows than the header"),
+        "{e}"
+    );
+    // uchar out of its range
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0\n0 1 0\n300 0 1 2\n").as_bytes());
+    assert!(e.contains("\"300\" is not a valid uchar"), "{e}");
+}
+
+#[test]
+fn header_errors() {
+    let e = error_of(b"plx\nformat ascii 1.0\nend_header\n");
+    assert!(e.contains("not a PLY file"), "{e}");
+    let e = error_of(b"");
+    assert!(e.contains("not a PLY file"), "{e}");
+    let e = error_of(b"ply\nformat binary_middle_endian 1.0\nend_header\n");
+    assert!(
+        e.contains("line 2") && e.contains("unknown PLY format"),
+        "{e}"
+    );
+    let e = error_of(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n");
+    assert!(e.contains("no end_header"), "{e}");
+    let e = error_of(b"ply\nelement vertex 0\nproperty float x\nend_header\n");
+    assert!(e.contains("no format line"), "{e}");
+    let e = error_of(b"ply\nformat ascii 1.0\nelement vertex many\nend_header\n");
+    assert!(e.contains("line 3") && e.contains("\"many\""), "{e}");
+    let e = error_of(b"ply\nformat ascii 1.0\nproperty float x\nend_header\n");
+    assert!(e.contains("before any element"), "{e}");
+}
+
+#[test]
+fn face_errors() {
+    let e = error_of(format!("{TRI_HEADER}0 0 0\n1 0 0\n0 1 0\n2 0 1\n").as_bytes());
+    assert!(e.contains("face 0 has 2 corners"), "{e}");
+    let e = error_of(
+        b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+property float z\nelement face 1\nproperty list uchar short vertex_index\nend_header\n\
+0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n",
+    );
+    assert!(e.contains("face 0") && e.contains("vertex index -1"), "{e}");
+    let e = error_of(
+        b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n\
+property float z\nelement face 0\nproperty list uchar int corners\nend_header\n",
+    );
+    assert!(e.contains("vertex_indices"), "{e}");
+}
+
+/// Polygons, unknown elements before and after, list properties in the vertex element, sized
+/// type names, float colours, `vertex_index` name and extra face properties.
+#[test]
+fn general_ascii_layout() {
+    let text = b"ply\r\nformat ascii 1.0\r\ncomment hello\r\nobj_info made by hand\r\n\
+element camera 2\r\nproperty list uint8 float32 params\r\nproperty int16 id\r\n\
+element vertex 5\r\nproperty double z\r\nproperty float64 x\r\nproperty list uchar uint tags\r\n\
+property int8 y\r\nproperty float red\r\nproperty float green\r\nproperty float blue\r\n\
+property float nx\r\nproperty float ny\r\nproperty float nz\r\n\
+element face 2\r\nproperty uchar flags\r\nproperty list uint16 uint32 vertex_index\r\n\
+property list uchar float texcoord\r\n\
+element edge 1\r\nproperty int vertex1\r\nproperty int vertex2\r\nend_header\r\n\
+3 0.5 1.5 2.5 7\r\n0 -1\r\n\
+0.25 1 0 0 0.0 0.5 1.0 0 0 1\r\n\
+0 0 2 5 6 3 1.2 -0.3 0 0 1 0\r\n\
+\r\n\
+1 3 1 1 1 1 1 1 0 1 0\r\n\
+1 4 0 0 0 0 0 0 0 1\r\n\
+1 5 3 9 9 9 -2 0.999 0.001 1 1 0 0\r\n\
+0 5 0 1 2 3 4 0\r\n\
+1 3 3 2 4 2 0.5 0.5\r\n\
+0 1\r\n";
+    let m = from_bytes(text).unwrap();
+    assert_eq!(m.vertices.len(), 5);
+    assert_eq!(m.vertices[0], [1.0, 0.0, 0.25]);
+    assert_eq!(m.vertices[1], [0.0, 3.0, 0.0]);
+    assert_eq!(m.vertices[4], [5.0, -2.0, 1.0]);
+    let colors = m.colors.as_ref().unwrap();
+    assert_eq!(colors[0], [0, 128, 255]);
+    assert_eq!(colors[1], [255, 0, 0]); // 1.2 clamps, -0.3 clamps
+    assert_eq!(colors[4], [255, 0, 255]);
+    assert!(m.alpha.is_none());
+    assert_eq!(m.normals.as_ref().unwrap()[2], [0.0, 1.0, 0.0]);
+    assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3], [0, 3, 4], [3, 2, 4]]);
+}
+
+/// The same mesh, hand-encoded big-endian with mixed types, an unknown element with lists and
+/// short-named colours with alpha.
+#[test]
+fn general_binary_big_endian_layout() {
+    let mut b = b"ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty short x\n\
+property uint y\nproperty double z\nproperty list uchar int junk\nproperty uchar r\n\
+property uchar g\nproperty uchar b\nproperty uchar a\nelement material 1\nproperty list int short m\n\
+element face 1\nproperty list ushort ushort vertex_indices\nproperty double weight\nend_header\n"
+        .to_vec();
+    for (i, (x, y, z)) in [(-1i16, 2u32, 0.5f64), (3, 4, -0.25), (5, 6, 1e3)]
+        .into_iter()
+        .enumerate()
+    {
+        b.extend(x.to_be_bytes());
+        b.extend(y.to_be_bytes());
+        b.extend(z.to_be_bytes());
+        b.push(i as u8); // junk list of i ints
+        for j in 0..i as i32 {
+            b.extend(j.to_be_bytes());
+        }
+        b.extend([10 * i as u8, 20, 30, 40]);
+    }
+    b.extend(2i32.to_be_bytes());
+    b.extend(7i16.to_be_bytes());
+    b.extend(8i16.to_be_bytes());
+    b.extend(3u16.to_be_bytes());
+    for v in [2u16, 1, 0] {
+        b.extend(v.to_be_bytes());
+    }
+    b.extend(0.5f64.to_be_bytes());
+    let m = from_bytes(&b).unwrap();
+    assert_eq!(
+        m.vertices,
+        vec![[-1.0, 2.0, 0.5], [3.0, 4.0, -0.25], [5.0, 6.0, 1000.0]]
+    );
+    assert_eq!(m.colors.unwrap()[2], [20, 20, 30]);
+    assert_eq!(m.alpha.unwrap(), vec![40, 40, 40]);
+    assert_eq!(m.faces, vec![[2, 1, 0]]);
+    // Dropping the last byte truncates the face.
+    let e = error_of(&b[..b.len() - 1]);
+    assert!(e.contains("truncated: face 0 of 1"), "{e}");
+}
+
+#[test]
+fn binary_nan_and_writer_refuses_bad_meshes() {
+    let m = Mesh {
+        vertices: vec![[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]],
+        ..Default::default()
+    };
+    let mut bytes = to_bytes(&m, PlyEncoding::BinaryLittleEndian);
+    let n = bytes.len();
+    bytes[n - 4..].copy_from_slice(&f32::INFINITY.to_le_bytes());
+    let e = error_of(&bytes);
+    assert!(e.contains("vertex 1 has a non-finite coordinate"), "{e}");
+
+    let bad = Mesh {
+        faces: vec![[0, 1, 2]],
+        ..m.clone()
+    };
+    assert!(write_ply_to(Vec::new(), &bad, PlyEncoding::Ascii).is_err());
+    let bad = Mesh {
+        colors: Some(vec![[1, 2, 3]]),
+        ..m.clone()
+    };
+    assert!(write_ply_to(Vec::new(), &bad, PlyEncoding::Ascii).is_err());
+    let bad = Mesh {
+        vertices: vec![[f32::NAN, 0.0, 0.0]],
+        ..m
+    };
+    assert!(write_ply_to(Vec::new(), &bad, PlyEncoding::Ascii).is_err());
+}
+
+fn arb_mesh() -> impl Strategy<Value = Mesh> {
+    let coord = prop_oneof![
+        any::<f32>().prop_filter("finite", |v| v.is_finite()),
+        -10.0f32..10.0,
+        Just(0.0f32),
+        Just(-0.0f32),
+        Just(f32::MIN_POSITIVE),
+        Just(f32::MAX),
+    ];
+    (1usize..30, any::<bool>(), any::<bool>(), any::<bool>()).prop_flat_map(
+        move |(n, has_colors, has_alpha, has_normals)| {
+            (
+                proptest::collection::vec([coord.clone(), coord.clone(), coord.clone()], n),
+                proptest::collection::vec(any::<[u8; 3]>(), n),
+                proptest::collection::vec(any::<u8>(), n),
+                proptest::collection::vec(any::<[f32; 3]>(), n),
+                proptest::collection::vec([0..n as u32, 0..n as u32, 0..n as u32], 0..40),
+            )
+                .prop_map(move |(vertices, colors, alpha, normals, faces)| Mesh {
+                    vertices,
+                    colors: has_colors.then_some(colors),
+                    alpha: (has_colors && has_alpha).then_some(alpha),
+                    // NaN normals would not compare equal; keep them finite.
+                    normals: has_normals.then(|| {
+                        normals
+                            .into_iter()
+                            .map(|n| n.map(|c| if c.is_finite() { c } else { 0.5 }))
+                            .collect()
+                    }),
+                    faces,
+                })
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn write_read_round_trip(mesh in arb_mesh()) {
+        for enc in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian, PlyEncoding::BinaryBigEndian] {
+            let back = from_bytes(&to_bytes(&mesh, enc)).unwrap();
+            // Bitwise equality (so -0.0 stays -0.0).
+            prop_assert_eq!(back.vertices.len(), mesh.vertices.len());
+            for (a, b) in back.vertices.iter().zip(&mesh.vertices) {
+                prop_assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "{:?}", enc);
+            }
+            prop_assert_eq!(&back, &mesh, "{:?}", enc);
+        }
+    }
+}
