@@ -1,3 +1,5 @@
 //! foundobj-models: the networks, on libtorch through tch.
 
+pub mod attention;
 pub mod device;
+pub mod policy;
