@@ -168,7 +168,7 @@ fn pca_normal(points: &[[f32; 3]], idx: &[usize]) -> Option<[f64; 3]> {
     }
     let v = eig.eigenvectors.column(best);
     let len = v.norm();
-    if !(len > 0.0) || !len.is_finite() {
+    if len.is_nan() || len <= 0.0 || !len.is_finite() {
         return None;
     }
     Some([v[0] / len, v[1] / len, v[2] / len])

@@ -19,7 +19,7 @@ pub fn voxel_collapse(xyz: &[[f32; 3]], labels: &[u32], voxel: f64) -> Result<Ve
             labels.len()
         )));
     }
-    if !(voxel > 0.0) || !voxel.is_finite() {
+    if voxel.is_nan() || voxel <= 0.0 || !voxel.is_finite() {
         return Err(Error::invalid(format!(
             "voxel_collapse: voxel size must be positive and finite, got {voxel}"
         )));
