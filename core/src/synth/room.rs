@@ -1,0 +1,1023 @@
+//! Room layout (floor, walls, optional ceiling, furniture placed by rejection sampling,
+//! deliberate touching same-class groups, flat objects on walls), tessellation, contact
+//! occlusion, holes, sensor noise.
+
+use std::collections::HashMap;
+use std::f32::consts::{FRAC_PI_2, PI, TAU};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use super::furniture::{self, Furniture, Kind, Mount, u};
+use super::geometry::{Aabb, MeshBuilder, Pose, Shape, Tag};
+use super::{RoomParams, SynthObject, SynthRoom};
+use crate::{Error, Mesh, Result};
+
+/// Vertices a furniture instance must keep (ScanNet's evaluation drops instances under 100).
+const MIN_OBJECT_VERTICES: usize = 150;
+/// Target number of vertices tessellated per furniture object when the room spacing is coarse.
+const OBJECT_VERTEX_BUDGET: f32 = 450.0;
+/// Clearance between objects that are not in the same touching group.
+const CLEARANCE: f32 = 0.03;
+/// A face is hidden when a point this far in front of it lies inside a solid part.
+const CONTACT_PUSH: f32 = 0.012;
+/// A face is hidden when a point this far in front of it lies behind a wall or under the floor.
+const WALL_PUSH: f32 = 0.03;
+
+/// Room themes, which bias the furniture classes drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Theme {
+    Office,
+    Living,
+    Bedroom,
+    Kitchen,
+    Bathroom,
+}
+
+impl Theme {
+    fn weights(self) -> &'static [(Kind, f32)] {
+        use Kind::*;
+        match self {
+            Theme::Office => &[
+                (Chair, 3.0),
+                (Table, 1.5),
+                (Desk, 2.5),
+                (Cabinet, 2.0),
+                (Bookshelf, 1.5),
+                (OtherFurniture, 1.0),
+                (Sofa, 0.5),
+                (Refrigerator, 0.2),
+                (Counter, 0.3),
+            ],
+            Theme::Living => &[
+                (Sofa, 2.0),
+                (Table, 1.5),
+                (Chair, 2.0),
+                (Bookshelf, 1.0),
+                (Cabinet, 1.5),
+                (OtherFurniture, 1.5),
+                (Desk, 0.5),
+            ],
+            Theme::Bedroom => &[
+                (Bed, 2.0),
+                (Cabinet, 2.0),
+                (Desk, 1.0),
+                (Chair, 1.5),
+                (OtherFurniture, 1.5),
+                (Bookshelf, 0.8),
+                (Sofa, 0.4),
+            ],
+            Theme::Kitchen => &[
+                (Counter, 2.0),
+                (Cabinet, 2.0),
+                (Refrigerator, 1.2),
+                (Table, 1.2),
+                (Chair, 2.0),
+                (Sink, 0.8),
+                (OtherFurniture, 0.6),
+            ],
+            Theme::Bathroom => &[
+                (Toilet, 2.0),
+                (Sink, 1.5),
+                (Bathtub, 1.2),
+                (Cabinet, 1.0),
+                (OtherFurniture, 0.6),
+                (Counter, 0.4),
+            ],
+        }
+    }
+
+    fn flat_weights(self) -> &'static [(Kind, f32)] {
+        use Kind::*;
+        match self {
+            Theme::Bathroom => &[(Door, 2.0), (Picture, 1.0), (Window, 1.0), (Curtain, 0.5)],
+            _ => &[(Picture, 3.0), (Window, 2.0), (Door, 1.5), (Curtain, 1.0)],
+        }
+    }
+}
+
+/// Kinds that a room rarely holds more than one of.
+fn is_singular(kind: Kind) -> bool {
+    matches!(
+        kind,
+        Kind::Bed | Kind::Bathtub | Kind::Refrigerator | Kind::Sofa | Kind::Door
+    )
+}
+
+fn pick(rng: &mut ChaCha8Rng, weights: &[(Kind, f32)], counts: &HashMap<Kind, usize>) -> Kind {
+    let w = |k: Kind, w: f32| {
+        let c = counts.get(&k).copied().unwrap_or(0) as f32;
+        if is_singular(k) {
+            w / (1.0 + 4.0 * c)
+        } else {
+            w
+        }
+    };
+    let total: f32 = weights.iter().map(|&(k, x)| w(k, x)).sum();
+    let mut r = u(rng, 0.0, total);
+    for &(k, x) in weights {
+        r -= w(k, x);
+        if r <= 0.0 {
+            return k;
+        }
+    }
+    weights[weights.len() - 1].0
+}
+
+/// An object inside a group, with its pose in the group frame.
+#[derive(Debug, Clone)]
+struct Member {
+    furn: Furniture,
+    pose: Pose,
+}
+
+/// Objects placed together (a touching same-class group, or a single object).
+#[derive(Debug, Clone)]
+struct Group {
+    members: Vec<Member>,
+    mount: Mount,
+    /// Only quarter-turn orientations (rows that must stay aligned with each other).
+    quarter_turns: bool,
+}
+
+impl Group {
+    fn single(furn: Furniture) -> Self {
+        let mount = furn.mount;
+        Group {
+            members: vec![Member {
+                furn,
+                pose: Pose::identity(),
+            }],
+            mount,
+            quarter_turns: false,
+        }
+    }
+
+    fn aabb(&self) -> Aabb {
+        self.members.iter().fold(Aabb::empty(), |b, m| {
+            b.union(&m.pose.transform_aabb(&m.furn.aabb()))
+        })
+    }
+}
+
+/// A placed object in world coordinates.
+#[derive(Debug, Clone)]
+struct Placed {
+    furn: Furniture,
+    pose: Pose,
+    aabb: Aabb,
+}
+
+/// Everything about a room except its tessellation.
+#[derive(Debug, Clone)]
+pub(crate) struct Layout {
+    size: [f32; 3],
+    ceiling: bool,
+    placed: Vec<Placed>,
+    floor_color: [f32; 3],
+    wall_colors: [[f32; 3]; 4],
+    ceiling_color: [f32; 3],
+    light: [f32; 3],
+    spacing: f32,
+}
+
+impl Layout {
+    /// Number of furniture objects.
+    pub fn furniture_count(&self) -> usize {
+        self.placed.len()
+    }
+}
+
+fn wall_pose(
+    wi: usize,
+    local: &Aabb,
+    gap: f32,
+    size: [f32; 3],
+    rng: &mut ChaCha8Rng,
+) -> Option<Pose> {
+    let yaw = [PI, 0.0, FRAC_PI_2, -FRAC_PI_2][wi];
+    let r = Pose::new(yaw, [0.0; 3]).transform_aabb(local);
+    let [w, d, _] = size;
+    let t = match wi {
+        0 | 1 => {
+            let span = r.size(0);
+            if span > w {
+                return None;
+            }
+            let x = u(rng, 0.0, w - span) - r.min[0];
+            let y = if wi == 0 {
+                gap - r.min[1]
+            } else {
+                d - gap - r.max[1]
+            };
+            [x, y, 0.0]
+        }
+        _ => {
+            let span = r.size(1);
+            if span > d {
+                return None;
+            }
+            let y = u(rng, 0.0, d - span) - r.min[1];
+            let x = if wi == 2 {
+                gap - r.min[0]
+            } else {
+                w - gap - r.max[0]
+            };
+            [x, y, 0.0]
+        }
+    };
+    Some(Pose::new(yaw, t))
+}
+
+fn free_pose(local: &Aabb, quarter: bool, size: [f32; 3], rng: &mut ChaCha8Rng) -> Option<Pose> {
+    let yaw = if quarter || rng.random_bool(0.5) {
+        FRAC_PI_2 * rng.random_range(0..4) as f32
+    } else {
+        u(rng, 0.0, TAU)
+    };
+    let r = Pose::new(yaw, [0.0; 3]).transform_aabb(local);
+    if r.size(0) > size[0] || r.size(1) > size[1] {
+        return None;
+    }
+    let x = u(rng, 0.0, size[0] - r.size(0)) - r.min[0];
+    let y = u(rng, 0.0, size[1] - r.size(1)) - r.min[1];
+    Some(Pose::new(yaw, [x, y, 0.0]))
+}
+
+struct Placer {
+    size: [f32; 3],
+    placed: Vec<Placed>,
+    counts: HashMap<Kind, usize>,
+    styles: HashMap<Kind, Vec<[f32; 3]>>,
+}
+
+impl Placer {
+    fn fits(&self, world: &Aabb) -> bool {
+        let s = self.size;
+        let eps = 1e-3;
+        world.min[0] >= -eps
+            && world.min[1] >= -eps
+            && world.min[2] >= -eps
+            && world.max[0] <= s[0] + eps
+            && world.max[1] <= s[1] + eps
+            && world.max[2] <= s[2] - 0.05
+    }
+
+    /// Tries to place a group; returns whether it was placed.
+    fn place(&mut self, group: Group, tries: usize, rng: &mut ChaCha8Rng) -> bool {
+        let local = group.aabb();
+        for _ in 0..tries {
+            let pose = match group.mount {
+                Mount::Wall { gap } => {
+                    let wi = rng.random_range(0..4);
+                    wall_pose(wi, &local, gap, self.size, rng)
+                }
+                Mount::Free => free_pose(&local, group.quarter_turns, self.size, rng),
+            };
+            let Some(pose) = pose else { continue };
+            let members: Vec<(Pose, Aabb)> = group
+                .members
+                .iter()
+                .map(|m| {
+                    let p = pose.compose(&m.pose);
+                    (p, p.transform_aabb(&m.furn.aabb()))
+                })
+                .collect();
+            let ok = members.iter().all(|(_, b)| {
+                self.fits(b) && self.placed.iter().all(|o| !o.aabb.overlaps(b, CLEARANCE))
+            });
+            if !ok {
+                continue;
+            }
+            for (m, (p, b)) in group.members.into_iter().zip(members) {
+                *self.counts.entry(m.furn.kind).or_insert(0) += 1;
+                self.placed.push(Placed {
+                    furn: m.furn,
+                    pose: p,
+                    aabb: b,
+                });
+            }
+            return true;
+        }
+        false
+    }
+
+    /// Builds a single object, sometimes reusing the room's colour style for its class.
+    fn object(&mut self, kind: Kind, rng: &mut ChaCha8Rng) -> Furniture {
+        let mut f = furniture::build(kind, rng, self.size[2]);
+        match self.styles.get(&kind) {
+            Some(style) if style.len() == f.palette.len() && rng.random_bool(0.5) => {
+                f.palette = style.clone();
+            }
+            Some(_) => {}
+            None => {
+                self.styles.insert(kind, f.palette.clone());
+            }
+        }
+        f
+    }
+}
+
+/// Same-dimension copies of `template` with shared (probability `share`) or fresh colours.
+fn copies(
+    template: &Furniture,
+    n: usize,
+    share: f64,
+    fresh: impl Fn(&mut ChaCha8Rng) -> Furniture,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Furniture> {
+    let shared = rng.random_bool(share);
+    (0..n)
+        .map(|_| {
+            let mut f = template.clone();
+            if !shared {
+                let other = fresh(rng);
+                if other.palette.len() == f.palette.len() {
+                    f.palette = other.palette;
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+/// A row of `n` objects side by side along x, touching, all facing −y.
+fn row(objects: Vec<Furniture>) -> Vec<Member> {
+    let widths: Vec<(f32, f32)> = objects
+        .iter()
+        .map(|f| {
+            let b = f.aabb();
+            (b.min[0], b.max[0])
+        })
+        .collect();
+    let total: f32 = widths.iter().map(|(a, b)| b - a).sum();
+    let mut x = -total / 2.0;
+    objects
+        .into_iter()
+        .zip(widths)
+        .map(|(furn, (a, b))| {
+            let pose = Pose::new(0.0, [x - a, 0.0, 0.0]);
+            x += b - a;
+            Member { furn, pose }
+        })
+        .collect()
+}
+
+fn chairs_at_table(rng: &mut ChaCha8Rng, budget: usize, height: f32) -> Group {
+    let chair = furniture::build(Kind::Chair, rng, height);
+    let cb = chair.aabb();
+    let (cw, cd) = (cb.size(0), cb.size(1));
+    let two_sides = budget >= 5 && rng.random_bool(0.5);
+    let cap = if two_sides {
+        (budget - 1) / 2
+    } else {
+        budget - 1
+    };
+    let per_side = rng.random_range(2..=cap.clamp(2, 4));
+    let len = u(rng, 1.0, 1.9).max(per_side as f32 * cw + 0.15);
+    let depth = u(rng, 0.75, 1.0);
+    let (parts, palette, _) = furniture::table(rng, Some((len, depth)));
+    let table = Furniture {
+        kind: Kind::Table,
+        parts,
+        palette,
+        mount: Mount::Free,
+    };
+    let mut members = vec![Member {
+        furn: table,
+        pose: Pose::identity(),
+    }];
+    let sides: &[f32] = if two_sides { &[-1.0, 1.0] } else { &[-1.0] };
+    let chairs = copies(
+        &chair,
+        per_side * sides.len(),
+        0.7,
+        |r| furniture::build(Kind::Chair, r, height),
+        rng,
+    );
+    let mut chairs = chairs.into_iter();
+    for &side in sides {
+        let under = u(rng, 0.0, 0.035);
+        let yaw = if side < 0.0 { PI } else { 0.0 };
+        let y = side * (depth / 2.0 + cd / 2.0 - under);
+        let row_members = row(chairs.by_ref().take(per_side).collect());
+        for m in row_members {
+            members.push(Member {
+                pose: Pose::new(yaw, [0.0, y, 0.0]).compose(&m.pose),
+                furn: m.furn,
+            });
+        }
+    }
+    Group {
+        members,
+        mount: Mount::Free,
+        quarter_turns: true,
+    }
+}
+
+fn same_class_row(
+    kind: Kind,
+    rng: &mut ChaCha8Rng,
+    budget: usize,
+    height: f32,
+    max: usize,
+) -> Group {
+    let n = rng.random_range(2..=budget.clamp(2, max));
+    let template = furniture::build(kind, rng, height);
+    let objects = copies(
+        &template,
+        n,
+        0.75,
+        |r| furniture::build(kind, r, height),
+        rng,
+    );
+    let mount = match kind {
+        Kind::Chair if rng.random_bool(0.5) => Mount::Wall {
+            gap: u(rng, 0.03, 0.3),
+        },
+        Kind::Chair | Kind::Table => Mount::Free,
+        _ => Mount::Wall { gap: 0.0 },
+    };
+    Group {
+        members: row(objects),
+        mount,
+        quarter_turns: true,
+    }
+}
+
+fn cabinet_row(rng: &mut ChaCha8Rng, budget: usize) -> Group {
+    let n = rng.random_range(2..=budget.clamp(2, 3));
+    let w = u(rng, 0.45, 0.9);
+    let d = u(rng, 0.4, 0.6);
+    let h = if rng.random_bool(0.3) {
+        u(rng, 1.6, 2.0)
+    } else {
+        u(rng, 0.7, 1.0)
+    };
+    let make = |r: &mut ChaCha8Rng| {
+        let (parts, palette, mount) = furniture::cabinet_sized(r, w, d, h);
+        Furniture {
+            kind: Kind::Cabinet,
+            parts,
+            palette,
+            mount,
+        }
+    };
+    let template = make(rng);
+    let objects = copies(&template, n, 0.8, make, rng);
+    Group {
+        members: row(objects),
+        mount: Mount::Wall { gap: 0.0 },
+        quarter_turns: true,
+    }
+}
+
+/// A touching same-class group suited to the theme, using at most `budget` objects (≥ 2).
+fn touching_group(theme: Theme, rng: &mut ChaCha8Rng, budget: usize, height: f32) -> Group {
+    let r: f32 = u(rng, 0.0, 1.0);
+    let table_ok = budget >= 3;
+    match theme {
+        Theme::Bathroom => {
+            if r < 0.5 {
+                same_class_row(Kind::Sink, rng, budget, height, 3)
+            } else {
+                cabinet_row(rng, budget)
+            }
+        }
+        Theme::Kitchen if r < 0.6 && table_ok => chairs_at_table(rng, budget, height),
+        Theme::Kitchen => cabinet_row(rng, budget),
+        Theme::Bedroom if r < 0.45 => cabinet_row(rng, budget),
+        Theme::Living if r < 0.1 => same_class_row(Kind::Table, rng, budget, height, 2),
+        _ if r < 0.55 && table_ok => chairs_at_table(rng, budget, height),
+        _ if r < 0.85 => same_class_row(Kind::Chair, rng, budget, height, 4),
+        _ => cabinet_row(rng, budget),
+    }
+}
+
+/// A bathtub, sometimes with its shower curtain hanging in front of it.
+fn bathtub_group(placer: &mut Placer, rng: &mut ChaCha8Rng, budget: usize) -> Group {
+    let tub = placer.object(Kind::Bathtub, rng);
+    let tb = tub.aabb();
+    let mut g = Group::single(tub);
+    if budget >= 2 && rng.random_bool(0.6) {
+        let mut curtain = furniture::build(Kind::ShowerCurtain, rng, placer.size[2]);
+        let cb = curtain.aabb();
+        let scale = (tb.size(0) * u(rng, 0.6, 1.0) / cb.size(0)).min(1.0);
+        for p in &mut curtain.parts {
+            if let Shape::Sheet { x0, x1, .. } = &mut p.shape {
+                *x0 *= scale;
+                *x1 *= scale;
+            }
+        }
+        let y = tb.min[1] - 0.02 - cb.max[1];
+        let x = u(rng, -0.5, 0.5) * (tb.size(0) * (1.0 - scale));
+        g.members.push(Member {
+            furn: curtain,
+            pose: Pose::new(0.0, [x, y, 0.0]),
+        });
+    }
+    g
+}
+
+/// Draws a room layout. `attempt` > 0 enlarges the room (when objects did not fit).
+pub(crate) fn layout(rng: &mut ChaCha8Rng, params: &RoomParams) -> Result<Layout> {
+    let theme = [
+        Theme::Office,
+        Theme::Living,
+        Theme::Bedroom,
+        Theme::Kitchen,
+        Theme::Bathroom,
+    ][rng.random_range(0..5)];
+    let target = rng.random_range(params.min_objects..=params.max_objects);
+    let mut w = u(rng, params.min_room_size, params.max_room_size);
+    let mut d = u(rng, params.min_room_size, params.max_room_size);
+    let h = u(rng, params.min_height, params.max_height);
+    let need = 1.1 * target as f32 + 4.0;
+    if w * d < need {
+        let f = (need / (w * d)).sqrt();
+        w = (w * f).min(params.max_room_size.max(w));
+        d = (d * f).min(params.max_room_size.max(d));
+    }
+    let ceiling = rng.random_bool(params.ceiling_probability);
+    let with_group = rng.random_bool(params.touching_group_probability);
+
+    for _grow in 0..6 {
+        let mut placer = Placer {
+            size: [w, d, h],
+            placed: Vec::new(),
+            counts: HashMap::new(),
+            styles: HashMap::new(),
+        };
+        // 1. The touching same-class group (leaving one object for the wall).
+        if with_group && target >= 2 {
+            let budget = if target >= 3 { target - 1 } else { target };
+            for _ in 0..6 {
+                let g = touching_group(theme, rng, budget, h);
+                if placer.place(g, 60, rng) {
+                    break;
+                }
+            }
+        }
+        // 2. Flat objects on walls: at least one.
+        let flats = (1 + rng.random_range(0..=2usize))
+            .min(target.saturating_sub(placer.placed.len()).max(1));
+        let mut placed_flats = 0;
+        for _ in 0..flats * 8 {
+            if placed_flats == flats {
+                break;
+            }
+            let kind = pick(rng, theme.flat_weights(), &placer.counts);
+            let f = placer.object(kind, rng);
+            if placer.place(Group::single(f), 40, rng) {
+                placed_flats += 1;
+            }
+        }
+        // 3. The rest, from the theme's classes; small objects as a fallback.
+        let mut failures = 0;
+        while placer.placed.len() < target && failures < 40 {
+            let budget = target - placer.placed.len();
+            let kind = if failures > 25 {
+                [Kind::Picture, Kind::OtherFurniture, Kind::Chair][failures % 3]
+            } else {
+                pick(rng, theme.weights(), &placer.counts)
+            };
+            let group = if kind == Kind::Bathtub {
+                bathtub_group(&mut placer, rng, budget)
+            } else {
+                Group::single(placer.object(kind, rng))
+            };
+            if !placer.place(group, 40, rng) {
+                failures += 1;
+            }
+        }
+        if placer.placed.len() >= params.min_objects && placed_flats > 0 {
+            let floor_color = match rng.random_range(0..3) {
+                0 => furniture::wood(rng),
+                1 => furniture::neutral(rng, 90.0, 200.0),
+                _ => furniture::fabric(rng).map(|v| v * 0.7 + 40.0),
+            };
+            let wall_base = if rng.random_bool(0.6) {
+                furniture::neutral(rng, 195.0, 245.0)
+            } else {
+                furniture::fabric(rng).map(|v| v * 0.3 + 160.0)
+            };
+            let wall_colors =
+                [0, 1, 2, 3].map(|_| wall_base.map(|v| (v + u(rng, -5.0, 5.0)).clamp(0.0, 255.0)));
+            let ceiling_color = furniture::neutral(rng, 220.0, 250.0);
+            let l = [u(rng, -0.5, 0.5), u(rng, -0.5, 0.5), 1.0];
+            let n = (l[0] * l[0] + l[1] * l[1] + 1.0).sqrt();
+            return Ok(Layout {
+                size: [w, d, h],
+                ceiling,
+                placed: placer.placed,
+                floor_color,
+                wall_colors,
+                ceiling_color,
+                light: l.map(|v| v / n),
+                spacing: u(rng, 0.02, 0.04),
+            });
+        }
+        w *= 1.15;
+        d *= 1.15;
+    }
+    Err(Error::invalid(format!(
+        "synth: could not place {} objects in a room (min_objects too large for the room size range {}..{} m)",
+        params.min_objects, params.min_room_size, params.max_room_size
+    )))
+}
+
+/// Tessellation spacing of furniture object `o` at room spacing `spacing`.
+fn object_spacing(furn: &Furniture, spacing: f32, mult: f32) -> f32 {
+    (spacing.min((furn.area() / OBJECT_VERTEX_BUDGET).sqrt()) * mult).max(0.004)
+}
+
+/// Estimated vertex count at a spacing (visible fractions are rough).
+fn estimate(layout: &Layout, spacing: f32) -> f32 {
+    let [w, d, h] = layout.size;
+    let shell = w * d * if layout.ceiling { 1.5 } else { 1.0 } + 2.0 * (w + d) * h;
+    let objects: f32 = layout
+        .placed
+        .iter()
+        .map(|p| {
+            let s = object_spacing(&p.furn, spacing, 1.0);
+            0.6 * p.furn.area() / (s * s)
+        })
+        .sum();
+    0.95 * shell / (spacing * spacing) + objects
+}
+
+/// A solid part in world coordinates, for contact occlusion.
+struct Solid {
+    shape: Shape,
+    pose: Pose,
+    aabb: Aabb,
+}
+
+/// Uniform xy grid over the solids' bounding boxes.
+struct SolidGrid {
+    cell: f32,
+    nx: usize,
+    ny: usize,
+    cells: Vec<Vec<u32>>,
+}
+
+impl SolidGrid {
+    fn new(solids: &[Solid], size: [f32; 3]) -> Self {
+        let cell = 0.25;
+        let nx = (size[0] / cell).ceil() as usize + 1;
+        let ny = (size[1] / cell).ceil() as usize + 1;
+        let mut cells = vec![Vec::new(); nx * ny];
+        for (i, s) in solids.iter().enumerate() {
+            let (x0, y0) = (
+                Self::idx(s.aabb.min[0], cell, nx),
+                Self::idx(s.aabb.min[1], cell, ny),
+            );
+            let (x1, y1) = (
+                Self::idx(s.aabb.max[0], cell, nx),
+                Self::idx(s.aabb.max[1], cell, ny),
+            );
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    cells[y * nx + x].push(i as u32);
+                }
+            }
+        }
+        SolidGrid {
+            cell,
+            nx,
+            ny,
+            cells,
+        }
+    }
+
+    fn idx(v: f32, cell: f32, n: usize) -> usize {
+        ((v / cell).floor().max(0.0) as usize).min(n - 1)
+    }
+
+    fn candidates(&self, p: [f32; 3]) -> &[u32] {
+        let x = Self::idx(p[0], self.cell, self.nx);
+        let y = Self::idx(p[1], self.cell, self.ny);
+        &self.cells[y * self.nx + x]
+    }
+}
+
+fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn norm(a: [f32; 3]) -> f32 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// Tessellates the layout at `spacing` (furniture spacing scaled by `mult`), drops hidden
+/// faces and holes, adds sensor noise, and labels the result.
+fn tessellate(
+    layout: &Layout,
+    spacing: f32,
+    mult: &[f32],
+    params: &RoomParams,
+    rng: &mut ChaCha8Rng,
+) -> SynthRoom {
+    let [w, d, h] = layout.size;
+    let mut objects: Vec<SynthObject> = Vec::new();
+    let mut structural = |nyu40: u32, name: &'static str| {
+        objects.push(SynthObject {
+            instance: objects.len() as u32,
+            nyu40,
+            class_name: name,
+            bbox_min: [0.0; 3],
+            bbox_max: [0.0; 3],
+        });
+        objects.len() as u32 - 1
+    };
+    let floor = structural(2, "floor");
+    let walls = [0, 1, 2, 3].map(|_| structural(1, "wall"));
+    let ceiling = layout.ceiling.then(|| structural(22, "ceiling"));
+
+    let mut mb = MeshBuilder {
+        light: layout.light,
+        ..MeshBuilder::default()
+    };
+    let tag = |instance: u32, color: [f32; 3]| Tag { instance, color };
+    mb.add_box(
+        [0.0; 3],
+        [w, d, h],
+        spacing,
+        &Pose::identity(),
+        [
+            Some(tag(floor, layout.floor_color)),
+            Some(tag(walls[0], layout.wall_colors[0])),
+            Some(tag(walls[1], layout.wall_colors[1])),
+            Some(tag(walls[2], layout.wall_colors[2])),
+            Some(tag(walls[3], layout.wall_colors[3])),
+            ceiling.map(|c| tag(c, layout.ceiling_color)),
+        ],
+        true,
+    );
+    let mut solids = Vec::new();
+    for (o, p) in layout.placed.iter().enumerate() {
+        let instance = objects.len() as u32;
+        objects.push(SynthObject {
+            instance,
+            nyu40: p.furn.kind.nyu40(),
+            class_name: p.furn.kind.name(),
+            bbox_min: [0.0; 3],
+            bbox_max: [0.0; 3],
+        });
+        let s = object_spacing(&p.furn, spacing, mult[o]);
+        for part in &p.furn.parts {
+            let color = p
+                .furn
+                .palette
+                .get(part.color)
+                .copied()
+                .unwrap_or([128.0; 3]);
+            mb.add_part(&part.shape, s, &p.pose, tag(instance, color));
+            if !matches!(part.shape, Shape::Sheet { .. }) {
+                solids.push(Solid {
+                    shape: part.shape,
+                    pose: p.pose,
+                    aabb: p.pose.transform_aabb(&part.shape.aabb()),
+                });
+            }
+        }
+    }
+
+    // Contact occlusion: faces that face a wall, the floor or another solid at close range.
+    let grid = SolidGrid::new(&solids, layout.size);
+    let nf = mb.faces.len();
+    let mut alive = vec![true; nf];
+    let mut centroid = vec![[0.0f32; 3]; nf];
+    for (fi, f) in mb.faces.iter().enumerate() {
+        let [a, b, c] = f.map(|v| mb.vertices[v as usize]);
+        let cen = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
+        centroid[fi] = cen;
+        let n = cross(sub(b, a), sub(c, a));
+        let len = norm(n);
+        if len <= 0.0 {
+            alive[fi] = false;
+            continue;
+        }
+        let n = n.map(|v| v / len);
+        let q = [0, 1, 2].map(|k| cen[k] + n[k] * WALL_PUSH);
+        if q[0] < 0.0 || q[1] < 0.0 || q[2] < 0.0 || q[0] > w || q[1] > d || q[2] > h {
+            alive[fi] = false;
+            continue;
+        }
+        let p = [0, 1, 2].map(|k| cen[k] + n[k] * CONTACT_PUSH);
+        let hidden = grid.candidates(p).iter().any(|&si| {
+            let s = &solids[si as usize];
+            s.aabb.contains(p) && s.shape.contains(s.pose.inverse_apply(p), 0.001)
+        });
+        if hidden {
+            alive[fi] = false;
+        }
+    }
+
+    // Holes: never more than 30 % of an instance's remaining faces.
+    let n_inst = objects.len();
+    let mut alive_count = vec![0usize; n_inst];
+    for (fi, &a) in alive.iter().enumerate() {
+        if a {
+            alive_count[mb.face_instance[fi] as usize] += 1;
+        }
+    }
+    let holes = rng.random_range(0..=params.max_holes);
+    let mut in_hole = vec![false; nf];
+    for _ in 0..holes {
+        let Some(centre) = (0..50)
+            .map(|_| rng.random_range(0..nf))
+            .find(|&fi| alive[fi])
+            .map(|fi| centroid[fi])
+        else {
+            continue;
+        };
+        let r = u(rng, 0.08, 0.3);
+        let mut hit = vec![0usize; n_inst];
+        for fi in 0..nf {
+            let dd = sub(centroid[fi], centre);
+            in_hole[fi] = alive[fi] && dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2] < r * r;
+            if in_hole[fi] {
+                hit[mb.face_instance[fi] as usize] += 1;
+            }
+        }
+        for fi in 0..nf {
+            let inst = mb.face_instance[fi] as usize;
+            if in_hole[fi] && hit[inst] * 10 <= alive_count[inst] * 3 {
+                alive[fi] = false;
+            }
+        }
+        for (i, c) in alive_count.iter_mut().enumerate() {
+            if hit[i] * 10 <= *c * 3 {
+                *c -= hit[i];
+            }
+        }
+    }
+    // A partially unobserved region: the upper part of one wall section (and the ceiling
+    // next to it), as a scan that never looked up there.
+    if rng.random_bool(params.unobserved_probability) {
+        let wi = rng.random_range(0..4usize);
+        let len_wall = if wi < 2 { w } else { d };
+        let seg = u(rng, 1.0, 2.5).min(len_wall);
+        let a = u(rng, 0.0, len_wall - seg);
+        let z0 = u(rng, 1.5, 2.2).min(h - 0.3);
+        let reach = u(rng, 0.5, 1.5);
+        for fi in 0..nf {
+            let inst = mb.face_instance[fi];
+            let c = centroid[fi];
+            let along = if wi < 2 { c[0] } else { c[1] };
+            let dist = [c[1], d - c[1], c[0], w - c[0]][wi];
+            let on_wall = inst == walls[wi] && c[2] > z0;
+            let on_ceiling = Some(inst) == ceiling && dist < reach;
+            if (on_wall || on_ceiling) && along >= a && along <= a + seg {
+                alive[fi] = false;
+            }
+        }
+    }
+
+    // Compact: keep referenced vertices only.
+    let nv = mb.vertices.len();
+    let mut remap = vec![u32::MAX; nv];
+    let mut faces = Vec::with_capacity(nf);
+    let mut kept = 0u32;
+    for (fi, f) in mb.faces.iter().enumerate() {
+        if !alive[fi] {
+            continue;
+        }
+        for &v in f {
+            if remap[v as usize] == u32::MAX {
+                remap[v as usize] = kept;
+                kept += 1;
+            }
+        }
+        faces.push(f.map(|v| remap[v as usize]));
+    }
+    let n = kept as usize;
+    let mut vertices = vec![[0.0f32; 3]; n];
+    let mut colors_f = vec![[0.0f32; 3]; n];
+    let mut instance = vec![0u32; n];
+    for (old, &new) in remap.iter().enumerate() {
+        if new != u32::MAX {
+            vertices[new as usize] = mb.vertices[old];
+            colors_f[new as usize] = mb.colors[old];
+            instance[new as usize] = mb.vertex_instance[old];
+        }
+    }
+
+    // Sensor noise along the vertex normal, colour noise per channel.
+    let mut normals = vec![[0.0f32; 3]; n];
+    for f in &faces {
+        let [a, b, c] = f.map(|v| vertices[v as usize]);
+        let fnrm = cross(sub(b, a), sub(c, a));
+        for &v in f {
+            let nv = &mut normals[v as usize];
+            for k in 0..3 {
+                nv[k] += fnrm[k];
+            }
+        }
+    }
+    for (p, nrm) in vertices.iter_mut().zip(&normals) {
+        let len = norm(*nrm);
+        let g: f32 = rng.sample(StandardNormal);
+        if len > 0.0 {
+            let s = g * params.noise_sigma / len;
+            for k in 0..3 {
+                p[k] += nrm[k] * s;
+            }
+        }
+    }
+    let colors: Vec<[u8; 3]> = colors_f
+        .iter()
+        .map(|c| {
+            c.map(|v| {
+                let g: f32 = rng.sample(StandardNormal);
+                (v + g * params.color_noise).round().clamp(0.0, 255.0) as u8
+            })
+        })
+        .collect();
+
+    let mut boxes = vec![Aabb::empty(); objects.len()];
+    for (p, &i) in vertices.iter().zip(&instance) {
+        boxes[i as usize].grow(*p);
+    }
+    for (o, b) in objects.iter_mut().zip(&boxes) {
+        o.bbox_min = b.min;
+        o.bbox_max = b.max;
+    }
+    let nyu40 = instance
+        .iter()
+        .map(|&i| objects[i as usize].nyu40)
+        .collect();
+    SynthRoom {
+        mesh: Mesh {
+            vertices,
+            colors: Some(colors),
+            alpha: None,
+            normals: None,
+            faces,
+        },
+        nyu40,
+        instance,
+        objects,
+    }
+}
+
+/// Generates the room for `seed` (see [`super::generate_room`]).
+pub(crate) fn generate(seed: u64, params: &RoomParams) -> Result<SynthRoom> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let layout = layout(&mut rng, params)?;
+    let structural = 5 + usize::from(layout.ceiling);
+    let (lo, hi) = (params.min_points as f32, params.max_points as f32);
+    let window = (lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo));
+    // Start from the drawn scanner spacing, moved so that the estimate falls in the range.
+    let mut spacing = layout.spacing;
+    let target = estimate(&layout, spacing).clamp(window.0, window.1);
+    for _ in 0..30 {
+        let e = estimate(&layout, spacing);
+        if (e - target).abs() < 0.02 * target {
+            break;
+        }
+        spacing *= (e / target).sqrt();
+    }
+    let mut mult = vec![1.0f32; layout.furniture_count()];
+    let noise_seed: u64 = rng.random();
+    let mut last = 0;
+    for _ in 0..12 {
+        let mut noise_rng = ChaCha8Rng::seed_from_u64(noise_seed);
+        let room = tessellate(&layout, spacing, &mult, params, &mut noise_rng);
+        let count = room.mesh.len();
+        last = count;
+        let mut counts = vec![0usize; room.objects.len()];
+        for &i in &room.instance {
+            counts[i as usize] += 1;
+        }
+        let mut small = false;
+        for (o, &c) in counts[structural..].iter().enumerate() {
+            if c < MIN_OBJECT_VERTICES {
+                mult[o] *= 0.7;
+                small = true;
+            }
+        }
+        let in_range = count >= params.min_points && count <= params.max_points;
+        if in_range && !small {
+            return Ok(room);
+        }
+        if !in_range {
+            let t = (count as f32).clamp(window.0, window.1);
+            spacing *= (count as f32 / t).sqrt();
+        }
+    }
+    Err(Error::invalid(format!(
+        "synth: room for seed {seed} did not reach {}..{} vertices with every object above {MIN_OBJECT_VERTICES} (last try: {last}); widen the point range",
+        params.min_points, params.max_points
+    )))
+}
