@@ -498,3 +498,43 @@ fn malformed_prediction_files_give_named_errors() {
     let msg = run(&t).unwrap_err().to_string();
     assert!(msg.contains("s9.txt"), "{msg}");
 }
+
+#[test]
+fn iou_equal_to_threshold_does_not_match() {
+    // IoU exactly 100/200 = 0.5: no match at 0.5 (strict >), a match at 0.25.
+    let gt = scene(1000, &[(5, 0..200)]);
+    let pred = ScenePred {
+        instances: vec![mask(0..100, 5, 0.5)],
+    };
+    let r = evaluate(&[(&gt, &pred)], EvalMode::ClassAgnostic).unwrap();
+    assert_eq!((r.ap, r.ap50, r.ap25), (0.0, 0.0, 1.0));
+}
+
+#[test]
+fn ignored_share_equal_to_threshold_is_a_false_positive() {
+    // P1: 100 void vertices and 100 of chair B (IoU 0.2): ignored share exactly 0.5.
+    // At 0.5 it is an FP above the TP: p [1/2, 0, 1], r [1/2, 0, 0] -> AP 1/8.
+    // At 0.25 it is ignored: one TP, one hard FN -> AP 1/2.
+    let gt = scene(1000, &[(5, 0..200), (5, 300..700)]);
+    let pred = ScenePred {
+        instances: vec![mask(0..200, 5, 0.5), mask(200..400, 5, 0.9)],
+    };
+    let r = evaluate(&[(&gt, &pred)], EvalMode::ClassAgnostic).unwrap();
+    assert_eq!(r.ap50, 0.125);
+    assert_eq!(r.ap25, 0.5);
+}
+
+#[test]
+fn duplicate_stays_unvisited_and_can_match_a_later_gt() {
+    // At 0.25, P1 (IoU 1/3 with both GT) is a duplicate FP of A (score 0.5) and then the TP of
+    // B (score 0.5, a tie with its own FP). Examples 0.5 F, 0.5 T, 0.9 T:
+    // p [2/3, 1, 1], r [1, 1/2, 0], widths [1/4, 1/2, 1/4] -> AP 11/12.
+    let gt = scene(1000, &[(5, 0..200), (5, 200..400)]);
+    let pred = ScenePred {
+        instances: vec![mask(0..200, 5, 0.9), mask(100..300, 5, 0.5)],
+    };
+    for mode in [EvalMode::ClassAgnostic, EvalMode::PerClass] {
+        let r = evaluate(&[(&gt, &pred)], mode).unwrap();
+        assert!((r.ap25 - 11.0 / 12.0).abs() < 1e-15, "{r:?}");
+    }
+}
