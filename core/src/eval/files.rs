@@ -237,6 +237,16 @@ const HI_MASK: u64 = 0x00F0_00F0_00F0_00F0;
 const HI_BITS: u64 = 0x0030_0030_0030_0030;
 /// The low nibbles of the digit bytes (the digit values).
 const LO_MASK: u64 = 0x000F_000F_000F_000F;
+/// 32 lines `"0\n"`.
+const ZERO_BLOCK: [u8; 64] = {
+    let mut b = [b'\n'; 64];
+    let mut k = 0;
+    while k < 64 {
+        b[k] = b'0';
+        k += 2;
+    }
+    b
+};
 /// `"0\n0\n0\n0\n"`.
 const FOUR_ZEROS: u64 = u64::from_le_bytes(*b"0\n0\n0\n0\n");
 
@@ -248,6 +258,12 @@ pub(super) fn parse_mask(bytes: &[u8], path: &Path, num_vertices: usize) -> Resu
     let mut i = 0usize;
     let len = bytes.len();
     while i < len {
+        // Fastest path: 32 lines "0\n" at once (most of a mask file).
+        if bytes.get(i..i + 64) == Some(&ZERO_BLOCK[..]) {
+            line += 32;
+            i += 64;
+            continue;
+        }
         // Fast path: four single-digit lines at once.
         if let Some(chunk) = bytes.get(i..i + 8) {
             let mut word = [0u8; 8];
@@ -329,6 +345,22 @@ mod tests {
         assert_eq!(parse(&crlf, bits.len()).unwrap(), expected);
         assert_eq!(parse(text.trim_end(), bits.len()).unwrap(), expected);
         assert_eq!(parse("00\n-1\n10\n+0\n", 4).unwrap(), vec![1, 2]);
+    }
+
+    #[test]
+    fn mask_long_files_with_zero_blocks() {
+        // Long zero runs (64-byte blocks), isolated ones at block edges, a CRLF line.
+        let n = 1000;
+        let ones = [0usize, 31, 32, 63, 64, 65, 500, 998, 999];
+        let mut text = String::new();
+        for v in 0..n {
+            let d = if ones.contains(&v) { "1" } else { "0" };
+            text += d;
+            text += if v == 700 { "\r\n" } else { "\n" };
+        }
+        let expected: Vec<u32> = ones.iter().map(|&v| v as u32).collect();
+        assert_eq!(parse(&text, n).unwrap(), expected);
+        assert!(parse(&text, n + 1).is_err());
     }
 
     #[test]

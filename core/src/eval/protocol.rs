@@ -1,7 +1,7 @@
 //! The matching and AP computation of ScanNet's `evaluate_semantic_instance.py`
 //! (`assign_instances_for_scan`, `evaluate_matches`, `compute_averages`), on vertex lists.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use rayon::prelude::*;
 
@@ -13,6 +13,9 @@ use crate::{Error, Result};
 
 /// Marks a vertex that belongs to no evaluated GT instance (void).
 const NO_GT: u32 = u32::MAX;
+
+/// Every GT value of a valid class (label ≤ 39, so value < 40 * 1000) is below this.
+const DENSE: usize = 41 * 1000;
 
 /// One GT instance of a scene (any size; small ones matter as ignored area).
 #[derive(Debug)]
@@ -107,38 +110,28 @@ fn assign_scene(
     mode: EvalMode,
 ) -> Result<SceneMatches> {
     let table = label_table();
-    // Unique GT ids of valid classes with their vertex counts, then ascending id order.
-    let mut counts: HashMap<u32, u32> = HashMap::new();
-    let mut last = (u32::MAX, false);
+    // Values of valid classes are below 41 * 1000 (labels 3..=39), so dense tables indexed by
+    // value hold the vertex count and then the GT index of every instance.
+    let mut count_of = vec![0u32; DENSE];
     for &v in gt_values {
-        if v == last.0 && !last.1 {
-            continue; // run of the same void value
-        }
-        if gt_class(&table, v).is_some() {
-            *counts.entry(v).or_insert(0) += 1;
-            last = (v, true);
-        } else {
-            last = (v, false);
+        if let Some(c) = count_of.get_mut(v as usize) {
+            *c += 1;
         }
     }
-    let mut ids: Vec<(u32, u32)> = counts.into_iter().collect();
-    ids.sort_unstable();
-    let index_of: HashMap<u32, u32> = ids
-        .iter()
-        .enumerate()
-        .map(|(i, &(id, _))| (id, i as u32))
+    // Ascending id order, valid classes only.
+    let ids: Vec<(u32, u32)> = (0..DENSE as u32)
+        .filter(|&v| count_of[v as usize] > 0 && gt_class(&table, v).is_some())
+        .map(|v| (v, count_of[v as usize]))
         .collect();
-    let gt_index: Vec<u32> = {
-        let mut out = Vec::with_capacity(gt_values.len());
-        let mut last = (u32::MAX, NO_GT);
-        for &v in gt_values {
-            if v != last.0 {
-                last = (v, index_of.get(&v).copied().unwrap_or(NO_GT));
-            }
-            out.push(last.1);
-        }
-        out
-    };
+    let mut index_of = count_of;
+    index_of.fill(NO_GT);
+    for (i, &(id, _)) in ids.iter().enumerate() {
+        index_of[id as usize] = i as u32;
+    }
+    let gt_index: Vec<u32> = gt_values
+        .iter()
+        .map(|&v| index_of.get(v as usize).copied().unwrap_or(NO_GT))
+        .collect();
     let mut gts: Vec<Gt> = ids
         .iter()
         .map(|&(id, count)| Gt {
