@@ -1,5 +1,6 @@
 //! Cut cost and cost bank: sparse costs against a dense K×K reference, incremental against
 //! from-scratch, the bank rules of both variants, degenerate regions, serde, threads.
+#![allow(clippy::needless_range_loop)]
 
 use foundobj_core::cutcost::{
     AffinityGraph, BankEntry, BankSnapshot, CostBank, CutCostConfig, CutCostVariant,
@@ -336,6 +337,16 @@ fn official_threshold_is_default_until_the_bank_is_full() {
     assert_eq!(bank.len(), 20);
     assert_eq!(bank.entries()[0].score, 100.0);
     assert!(!bank.entries().iter().any(|e| e.score == 0.0));
+    assert!((bank.threshold(&g).unwrap() - expected).abs() < 1e-12);
+    // A costlier mask with a high score raises the threshold (the cached value is dropped).
+    assert!(bank.record(&g, &[60, 61, 62], 50.0).unwrap());
+    assert!((bank.threshold(&g).unwrap() - 2.0 / (6.0 + 1e-10)).abs() < 1e-12);
+    let batch = bank
+        .judge_batch(&g, &[vec![50, 51], vec![52, 53, 54]])
+        .unwrap();
+    assert_eq!(batch[0], bank.judge(&g, &[50, 51]).unwrap());
+    assert_eq!(batch[1], bank.judge(&g, &[52, 53, 54]).unwrap());
+    assert!(!batch[0].ok && batch[1].ok);
 
     // Recomputed with the current W: with the edge 46–47 gone (other features there), the
     // run 45..49 costs more; the threshold follows.

@@ -205,6 +205,11 @@ impl AffinityGraph {
         })
     }
 
+    /// A process-unique identity (shared by clones), so that caches can tell graphs apart.
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
     /// The variant the graph was built for.
     pub fn variant(&self) -> CutCostVariant {
         self.variant

@@ -15,6 +15,9 @@
 //!   otherwise it is rewarded iff it enters the bank (bank not full, or cost strictly below the
 //!   largest stored cost), and it is then inserted, evicting the largest.
 //!
+//! The official threshold is cached per graph ([`AffinityGraph::id`]) until the bank changes,
+//! so judging costs one region cost, not twenty.
+//!
 //! Degenerate regions (see [`crate::cutcost`]) are never rewarded and never stored.
 //! One bank per scene; all methods take `&self` (an interior mutex), so a bank can be shared
 //! between the threads of a reward server. Ties keep the earlier entry.
@@ -69,7 +72,15 @@ pub struct BankSnapshot {
 #[derive(Debug)]
 pub struct CostBank {
     config: CutCostConfig,
-    entries: Mutex<Vec<BankEntry>>,
+    state: Mutex<State>,
+}
+
+/// The mutable part of a bank.
+#[derive(Debug, Default)]
+struct State {
+    entries: Vec<BankEntry>,
+    /// Official threshold of the current entries for the graph with this id.
+    cached_threshold: Option<(u64, f64)>,
 }
 
 fn normalised(region: &[u32]) -> Vec<u32> {
@@ -85,7 +96,7 @@ impl CostBank {
         config.validate()?;
         Ok(CostBank {
             config,
-            entries: Mutex::new(Vec::new()),
+            state: Mutex::new(State::default()),
         })
     }
 
@@ -101,9 +112,9 @@ impl CostBank {
         &self.config
     }
 
-    fn lock(&self) -> MutexGuard<'_, Vec<BankEntry>> {
+    fn lock(&self) -> MutexGuard<'_, State> {
         // No method panics while holding the lock; a poisoned lock still holds valid entries.
-        self.entries.lock().unwrap_or_else(|e| e.into_inner())
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     fn check_graph(&self, graph: &AffinityGraph) -> Result<()> {
@@ -119,29 +130,37 @@ impl CostBank {
 
     /// Number of stored masks.
     pub fn len(&self) -> usize {
-        self.lock().len()
+        self.lock().entries.len()
     }
 
     /// Whether the bank is empty.
     pub fn is_empty(&self) -> bool {
-        self.lock().is_empty()
+        self.lock().entries.is_empty()
     }
 
-    fn threshold_locked(&self, graph: &AffinityGraph, entries: &[BankEntry]) -> Result<f64> {
+    fn threshold_locked(&self, graph: &AffinityGraph, state: &mut State) -> Result<f64> {
         let size = self.config.bank_size;
+        let entries = &state.entries;
         match self.config.variant {
             CutCostVariant::Official => {
                 if entries.len() != size {
                     return Ok(self.config.default_threshold);
                 }
+                if let Some((id, t)) = state.cached_threshold
+                    && id == graph.id()
+                {
+                    return Ok(t);
+                }
                 let mut largest = f64::NEG_INFINITY;
                 for e in entries {
                     let s = graph.stats(&e.region)?;
                     if s.degenerate || s.possible_members <= 2 {
-                        return Ok(self.config.default_threshold);
+                        largest = self.config.default_threshold;
+                        break;
                     }
                     largest = largest.max(s.cost);
                 }
+                state.cached_threshold = Some((graph.id(), largest));
                 Ok(largest)
             }
             CutCostVariant::Paper => Ok(if entries.len() < size {
@@ -156,8 +175,8 @@ impl CostBank {
     /// the other variant or a stored region does not fit it.
     pub fn threshold(&self, graph: &AffinityGraph) -> Result<f64> {
         self.check_graph(graph)?;
-        let entries = self.lock();
-        self.threshold_locked(graph, &entries)
+        let mut state = self.lock();
+        self.threshold_locked(graph, &mut state)
     }
 
     /// Paper variant: judge and, if it enters, insert (caller holds the lock).
@@ -224,10 +243,10 @@ impl CostBank {
             .iter()
             .map(|r| graph.stats(r.as_ref()))
             .collect::<Result<Vec<_>>>()?;
-        let mut entries = self.lock();
+        let mut state = self.lock();
         match self.config.variant {
             CutCostVariant::Official => {
-                let threshold = self.threshold_locked(graph, &entries)?;
+                let threshold = self.threshold_locked(graph, &mut state)?;
                 Ok(stats
                     .iter()
                     .map(|s| SemanticVerdict {
@@ -239,11 +258,14 @@ impl CostBank {
                     })
                     .collect())
             }
-            CutCostVariant::Paper => Ok(stats
-                .into_iter()
-                .zip(regions)
-                .map(|(s, r)| self.judge_paper(&mut entries, s, normalised(r.as_ref())))
-                .collect()),
+            CutCostVariant::Paper => {
+                state.cached_threshold = None;
+                Ok(stats
+                    .into_iter()
+                    .zip(regions)
+                    .map(|(s, r)| self.judge_paper(&mut state.entries, s, normalised(r.as_ref())))
+                    .collect())
+            }
         }
     }
 
@@ -265,7 +287,9 @@ impl CostBank {
             return Ok(false);
         }
         let region = normalised(region);
-        let mut entries = self.lock();
+        let mut state = self.lock();
+        state.cached_threshold = None;
+        let entries = &mut state.entries;
         match self.config.variant {
             CutCostVariant::Official => {
                 let entry = match entries.iter().position(|e| e.region == region) {
@@ -291,7 +315,7 @@ impl CostBank {
                 Ok(true)
             }
             CutCostVariant::Paper => {
-                let v = self.judge_paper(&mut entries, stats, region.clone());
+                let v = self.judge_paper(entries, stats, region.clone());
                 if v.entered_bank
                     && let Some(e) = entries.iter_mut().find(|e| e.region == region)
                 {
@@ -304,12 +328,12 @@ impl CostBank {
 
     /// A copy of the stored masks (official: by score, descending; paper: by cost, ascending).
     pub fn entries(&self) -> Vec<BankEntry> {
-        self.lock().clone()
+        self.lock().entries.clone()
     }
 
     /// Empties the bank.
     pub fn reset(&self) {
-        self.lock().clear();
+        *self.lock() = State::default();
     }
 
     /// A serialisable copy of the bank.
@@ -358,7 +382,10 @@ impl CostBank {
             CutCostVariant::Official => entries.sort_by(|a, b| b.score.total_cmp(&a.score)),
             CutCostVariant::Paper => entries.sort_by(|a, b| a.cost.total_cmp(&b.cost)),
         }
-        *self.lock() = entries;
+        *self.lock() = State {
+            entries,
+            cached_threshold: None,
+        };
         Ok(())
     }
 }
