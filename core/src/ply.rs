@@ -33,8 +33,11 @@ use crate::{Error, Mesh, Result};
 
 /// Reads a PLY file into a [`Mesh`].
 pub fn read_ply(path: &Path) -> Result<Mesh> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    read_ply_from(std::io::BufReader::with_capacity(1 << 16, file), path)
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut cursor = std::io::Cursor::new(bytes.as_slice());
+    let header = Header::parse(&mut cursor, path)?;
+    let body = &bytes[cursor.position() as usize..];
+    decode_body(&header, body, path)
 }
 
 /// Reads a PLY stream into a [`Mesh`]; `origin` names the source in errors.
@@ -44,20 +47,24 @@ pub fn read_ply_from(mut reader: impl BufRead, origin: &Path) -> Result<Mesh> {
     reader
         .read_to_end(&mut body)
         .map_err(|e| Error::io(origin, e))?;
-    let plan = Plan::new(&header, origin)?;
+    decode_body(&header, &body, origin)
+}
+
+fn decode_body(header: &Header, body: &[u8], origin: &Path) -> Result<Mesh> {
+    let plan = Plan::new(header, origin)?;
     match header.format {
         Format::Ascii => {
-            let text = AsciiRows::new(&body, header.lines, origin);
-            decode(&header, &plan, text, origin)
+            let text = AsciiRows::new(body, header.lines, origin);
+            decode(header, &plan, text, origin)
         }
         Format::BinaryLittleEndian | Format::BinaryBigEndian => {
             let rows = BinaryRows {
-                body: &body,
+                body,
                 pos: 0,
                 big_endian: header.format == Format::BinaryBigEndian,
                 origin,
             };
-            decode(&header, &plan, rows, origin)
+            decode(header, &plan, rows, origin)
         }
     }
 }
@@ -193,6 +200,31 @@ impl Scalar {
             Scalar::F32 => get!(f32, 4),
             Scalar::F64 => get!(f64, 8),
         }
+    }
+
+    /// Decodes one value as an integer; `None` for a float that is not an integer.
+    #[inline(always)]
+    fn decode_int(self, b: &[u8], big_endian: bool) -> Option<i64> {
+        macro_rules! get {
+            ($t:ty, $n:expr) => {{
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&b[..$n]);
+                if big_endian {
+                    <$t>::from_be_bytes(a) as i64
+                } else {
+                    <$t>::from_le_bytes(a) as i64
+                }
+            }};
+        }
+        Some(match self {
+            Scalar::I8 => b[0] as i8 as i64,
+            Scalar::U8 => b[0] as i64,
+            Scalar::I16 => get!(i16, 2),
+            Scalar::U16 => get!(u16, 2),
+            Scalar::I32 => get!(i32, 4),
+            Scalar::U32 => get!(u32, 4),
+            Scalar::F32 | Scalar::F64 => return float_to_int(self.decode(b, big_endian)),
+        })
     }
 
     /// Parses one ASCII token as a value of this type.
@@ -417,6 +449,11 @@ impl Header {
     }
 }
 
+/// `v` as an integer, when it is one (and exactly representable).
+fn float_to_int(v: f64) -> Option<i64> {
+    (v.fract() == 0.0 && v.abs() <= 9.0e15).then_some(v as i64)
+}
+
 fn shorten(s: &str) -> String {
     s.chars().take(40).collect()
 }
@@ -587,20 +624,44 @@ impl VertexPlan {
 // ---------------------------------------------------------------------------------------------
 // Row sources
 
-/// Callback receiving `(row, row bytes, big endian)` for fixed-stride rows.
-type RowFn<'f> = dyn FnMut(usize, &[u8], bool) -> Result<()> + 'f;
-
 /// A stream of element rows, value by value.
 trait Rows {
     /// Starts row `row` of `el`.
     fn begin_row(&mut self, el: &Element, row: usize) -> Result<()>;
     /// The next scalar value of the current row, of type `ty`.
     fn value(&mut self, ty: Scalar, el: &Element, row: usize, prop: &str) -> Result<f64>;
+    /// The next value of the current row as an integer (`None`: a float that is not one).
+    fn int_value(
+        &mut self,
+        ty: Scalar,
+        el: &Element,
+        row: usize,
+        prop: &str,
+    ) -> Result<Option<i64>> {
+        Ok(float_to_int(self.value(ty, el, row, prop)?))
+    }
     /// Ends the current row.
     fn end_row(&mut self, el: &Element, row: usize) -> Result<()>;
     /// Decodes the whole fixed-stride element `el` by calling `f` on every row's values, when the
     /// source can do so faster than value by value. Returns `false` when it cannot.
-    fn fixed_rows(&mut self, _el: &Element, _stride: usize, _f: &mut RowFn<'_>) -> Result<bool> {
+    fn fixed_rows<F: FnMut(usize, &[u8], bool) -> Result<()>>(
+        &mut self,
+        _el: &Element,
+        _stride: usize,
+        _f: F,
+    ) -> Result<bool> {
+        Ok(false)
+    }
+    /// Decodes the face element `el` whose only property is the vertex-index list, when the
+    /// source can do so faster than value by value. Returns `false` when it cannot.
+    fn faces_fast(
+        &mut self,
+        _el: &Element,
+        _count: Scalar,
+        _item: Scalar,
+        _num_vertices: usize,
+        _faces: &mut Vec<[u32; 3]>,
+    ) -> Result<bool> {
         Ok(false)
     }
     /// Called after the last element: checks for trailing data.
@@ -639,7 +700,25 @@ impl Rows for BinaryRows<'_> {
         Ok(())
     }
 
-    #[inline]
+    #[inline(always)]
+    fn int_value(
+        &mut self,
+        ty: Scalar,
+        el: &Element,
+        row: usize,
+        _prop: &str,
+    ) -> Result<Option<i64>> {
+        let n = ty.size();
+        match self.body.get(self.pos..self.pos + n) {
+            Some(b) => {
+                self.pos += n;
+                Ok(ty.decode_int(b, self.big_endian))
+            }
+            None => Err(self.truncated(el, row)),
+        }
+    }
+
+    #[inline(always)]
     fn value(&mut self, ty: Scalar, el: &Element, row: usize, _prop: &str) -> Result<f64> {
         let n = ty.size();
         match self.body.get(self.pos..self.pos + n) {
@@ -655,7 +734,12 @@ impl Rows for BinaryRows<'_> {
         Ok(())
     }
 
-    fn fixed_rows(&mut self, el: &Element, stride: usize, f: &mut RowFn<'_>) -> Result<bool> {
+    fn fixed_rows<F: FnMut(usize, &[u8], bool) -> Result<()>>(
+        &mut self,
+        el: &Element,
+        stride: usize,
+        mut f: F,
+    ) -> Result<bool> {
         let rest = &self.body[self.pos..];
         let available = rest.len().checked_div(stride).unwrap_or(usize::MAX);
         if available < el.count {
@@ -672,6 +756,56 @@ impl Rows for BinaryRows<'_> {
             }
         }
         self.pos += len;
+        Ok(true)
+    }
+
+    fn faces_fast(
+        &mut self,
+        el: &Element,
+        count: Scalar,
+        item: Scalar,
+        num_vertices: usize,
+        faces: &mut Vec<[u32; 3]>,
+    ) -> Result<bool> {
+        let (body, be, origin) = (self.body, self.big_endian, self.origin);
+        let (cs, is) = (count.size(), item.size());
+        let mut pos = self.pos;
+        let mut corners: Vec<u32> = Vec::with_capacity(8);
+        for row in 0..el.count {
+            let Some(cb) = body.get(pos..pos + cs) else {
+                return Err(self.truncated(el, row));
+            };
+            let n = match count.decode_int(cb, be) {
+                Some(n) if n >= 0 => n as usize,
+                n => return Err(negative_length(origin, el, row, n)),
+            };
+            pos += cs;
+            let Some(ib) = n
+                .checked_mul(is)
+                .and_then(|len| body.get(pos..pos.checked_add(len)?))
+            else {
+                return Err(self.truncated(el, row));
+            };
+            pos += n * is;
+            if n == 3 {
+                let a = corner(item.decode_int(ib, be), row, num_vertices, origin)?;
+                let b = corner(item.decode_int(&ib[is..], be), row, num_vertices, origin)?;
+                let c = corner(
+                    item.decode_int(&ib[2 * is..], be),
+                    row,
+                    num_vertices,
+                    origin,
+                )?;
+                faces.push([a, b, c]);
+            } else {
+                corners.clear();
+                for v in ib.chunks_exact(is) {
+                    corners.push(corner(item.decode_int(v, be), row, num_vertices, origin)?);
+                }
+                fan(&corners, row, faces, origin)?;
+            }
+        }
+        self.pos = pos;
         Ok(true)
     }
 
@@ -822,6 +956,7 @@ fn decode<R: Rows>(header: &Header, plan: &Plan, mut rows: R, origin: &Path) -> 
     Ok(mesh)
 }
 
+#[inline]
 fn colour(v: f64, ty: Scalar) -> u8 {
     let scaled = match ty {
         Scalar::F32 | Scalar::F64 => (v * 255.0).round(),
@@ -881,7 +1016,7 @@ fn read_vertices<R: Rows>(
                     off += t.size();
                 }
             }
-            rows.fixed_rows(el, stride, &mut |row, bytes, be| {
+            rows.fixed_rows(el, stride, |row, bytes, be| {
                 let mut v = [0f64; ROLES];
                 for &(off, t, r) in &columns {
                     v[r] = t.decode(&bytes[off..], be);
@@ -926,18 +1061,53 @@ fn list_len<R: Rows>(
     row: usize,
     prop: &str,
 ) -> Result<usize> {
-    let n = rows.value(count, el, row, prop)?;
-    // Integer count types only (checked in the header), so `n` is integral.
-    if n < 0.0 {
+    // Integer count types only (checked in the header), so the value is an integer.
+    match rows.int_value(count, el, row, prop)? {
+        Some(n) if n >= 0 => Ok(n as usize),
+        n => Err(negative_length(rows.origin(), el, row, n)),
+    }
+}
+
+fn negative_length(origin: &Path, el: &Element, row: usize, n: Option<i64>) -> Error {
+    Error::format(
+        origin,
+        format!(
+            "{} {row}: list length {} is negative",
+            el.name,
+            n.unwrap_or(-1)
+        ),
+    )
+}
+
+/// Checks one vertex index of face `row`.
+#[inline(always)]
+fn corner(v: Option<i64>, row: usize, num_vertices: usize, origin: &Path) -> Result<u32> {
+    match v {
+        Some(v) if v >= 0 && (v as u64) < num_vertices as u64 => Ok(v as u32),
+        Some(v) => Err(Error::format(
+            origin,
+            format!("face {row}: vertex index {v} is out of range 0..{num_vertices}"),
+        )),
+        None => Err(Error::format(
+            origin,
+            format!("face {row}: a vertex index is not an integer"),
+        )),
+    }
+}
+
+/// Appends polygon `corners` (face `row`) as a triangle fan.
+fn fan(corners: &[u32], row: usize, faces: &mut Vec<[u32; 3]>, origin: &Path) -> Result<()> {
+    let n = corners.len();
+    if n < 3 {
         return Err(Error::format(
-            rows.origin(),
-            format!(
-                "{} {row}: property {prop}: negative list length {n}",
-                el.name
-            ),
+            origin,
+            format!("face {row} has {n} corners, at least 3 are needed"),
         ));
     }
-    Ok(n as usize)
+    for i in 1..n - 1 {
+        faces.push([corners[0], corners[i], corners[i + 1]]);
+    }
+    Ok(())
 }
 
 fn skip_list<R: Rows>(
@@ -957,7 +1127,7 @@ fn skip_list<R: Rows>(
 
 fn skip_element<R: Rows>(rows: &mut R, el: &Element) -> Result<()> {
     if let Some(stride) = el.fixed_stride()
-        && rows.fixed_rows(el, stride, &mut |_, _, _| Ok(()))?
+        && rows.fixed_rows(el, stride, |_, _, _| Ok(()))?
     {
         return Ok(());
     }
@@ -985,6 +1155,13 @@ fn read_faces<R: Rows>(
     origin: &Path,
 ) -> Result<()> {
     let mut faces = Vec::with_capacity(el.count.min(1 << 24));
+    if let [only] = el.props.as_slice()
+        && let PropKind::List { count, item } = only.kind
+        && rows.faces_fast(el, count, item, num_vertices, &mut faces)?
+    {
+        mesh.faces = faces;
+        return Ok(());
+    }
     let mut corners: Vec<u32> = Vec::with_capacity(8);
     for row in 0..el.count {
         rows.begin_row(el, row)?;
@@ -997,26 +1174,10 @@ fn read_faces<R: Rows>(
                     let n = list_len(rows, count, el, row, &p.name)?;
                     corners.clear();
                     for _ in 0..n {
-                        let v = rows.value(item, el, row, &p.name)?;
-                        if !(v >= 0.0 && v < num_vertices as f64 && v.fract() == 0.0) {
-                            return Err(Error::format(
-                                origin,
-                                format!(
-                                    "face {row}: vertex index {v} is out of range 0..{num_vertices}"
-                                ),
-                            ));
-                        }
-                        corners.push(v as u32);
+                        let v = rows.int_value(item, el, row, &p.name)?;
+                        corners.push(corner(v, row, num_vertices, origin)?);
                     }
-                    if n < 3 {
-                        return Err(Error::format(
-                            origin,
-                            format!("face {row} has {n} corners, at least 3 are needed"),
-                        ));
-                    }
-                    for i in 1..n - 1 {
-                        faces.push([corners[0], corners[i], corners[i + 1]]);
-                    }
+                    fan(&corners, row, &mut faces, origin)?;
                 }
                 PropKind::List { count, item } => skip_list(rows, count, item, el, row, &p.name)?,
             }

@@ -369,3 +369,79 @@ proptest! {
         }
     }
 }
+
+/// Binary faces with the index list as the only property (the fast path): polygons, and the
+/// same errors as the general path.
+#[test]
+fn binary_polygons_and_face_errors() {
+    let header = |faces: usize| {
+        format!(
+            "ply\nformat binary_little_endian 1.0\nelement vertex 5\nproperty float x\n\
+             property float y\nproperty float z\nelement face {faces}\n\
+             property list uchar uint vertex_indices\nend_header\n"
+        )
+        .into_bytes()
+    };
+    let mut body = Vec::new();
+    for i in 0..5 {
+        for c in [i as f32, 0.0, 1.0] {
+            body.extend(c.to_le_bytes());
+        }
+    }
+    let face = |idx: &[u32]| {
+        let mut f = vec![idx.len() as u8];
+        for v in idx {
+            f.extend(v.to_le_bytes());
+        }
+        f
+    };
+    let mut ok = header(3);
+    ok.extend(&body);
+    ok.extend(face(&[0, 1, 2, 3, 4]));
+    ok.extend(face(&[4, 3, 2]));
+    ok.extend(face(&[1, 2, 3, 4]));
+    let m = from_bytes(&ok).unwrap();
+    assert_eq!(
+        m.faces,
+        vec![
+            [0, 1, 2],
+            [0, 2, 3],
+            [0, 3, 4],
+            [4, 3, 2],
+            [1, 2, 3],
+            [1, 3, 4]
+        ]
+    );
+
+    for (bad, needle) in [
+        (face(&[0, 1]), "face 1 has 2 corners"),
+        (
+            face(&[0, 1, 5]),
+            "face 1: vertex index 5 is out of range 0..5",
+        ),
+        (
+            face(&[0, 1, 2, 9]),
+            "face 1: vertex index 9 is out of range",
+        ),
+    ] {
+        let mut b = header(2);
+        b.extend(&body);
+        b.extend(face(&[0, 1, 2]));
+        b.extend(bad);
+        let e = error_of(&b);
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    // Negative index with a signed index type, in the general path (extra face property).
+    let mut b = b"ply\nformat binary_little_endian 1.0\nelement vertex 5\nproperty float x\n\
+property float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\n\
+property uchar flags\nend_header\n"
+        .to_vec();
+    b.extend(&body);
+    b.push(3);
+    for v in [0i32, -2, 1] {
+        b.extend(v.to_le_bytes());
+    }
+    b.push(0);
+    let e = error_of(&b);
+    assert!(e.contains("face 0: vertex index -2 is out of range"), "{e}");
+}
