@@ -1,4 +1,5 @@
 //! PLY and scene-file IO on a 150k-vertex mesh / scene.
+#![allow(missing_docs)] // `criterion_group!` generates an undocumented function
 
 use std::io::Cursor;
 use std::path::Path;
