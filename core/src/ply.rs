@@ -668,6 +668,9 @@ trait Rows {
     fn finish(&mut self) -> Result<()>;
     /// The file named in errors.
     fn origin(&self) -> &Path;
+    /// An upper bound on the number of rows left in the body (every row takes at least one
+    /// byte), so that a header's count cannot make us allocate more than the file holds.
+    fn max_rows(&self) -> usize;
 }
 
 struct BinaryRows<'a> {
@@ -694,6 +697,10 @@ impl BinaryRows<'_> {
 impl Rows for BinaryRows<'_> {
     fn origin(&self) -> &Path {
         self.origin
+    }
+
+    fn max_rows(&self) -> usize {
+        self.body.len() - self.pos
     }
 
     fn begin_row(&mut self, _el: &Element, _row: usize) -> Result<()> {
@@ -867,6 +874,11 @@ impl Rows for AsciiRows<'_> {
         self.origin
     }
 
+    fn max_rows(&self) -> usize {
+        // A row is at least one character and a newline.
+        (self.body.len() - self.pos).div_ceil(2)
+    }
+
     fn begin_row(&mut self, el: &Element, row: usize) -> Result<()> {
         match self.next_line()? {
             Some(text) => {
@@ -975,7 +987,7 @@ fn read_vertices<R: Rows>(
     origin: &Path,
 ) -> Result<()> {
     // Don't trust the header's count for the allocation.
-    let cap = el.count.min(1 << 24);
+    let cap = el.count.min(rows.max_rows());
     let mut vertices = Vec::with_capacity(cap);
     let mut colors = vp.colours.then(|| Vec::with_capacity(cap));
     let mut alpha = vp.alpha.then(|| Vec::with_capacity(cap));
@@ -1154,7 +1166,7 @@ fn read_faces<R: Rows>(
     mesh: &mut Mesh,
     origin: &Path,
 ) -> Result<()> {
-    let mut faces = Vec::with_capacity(el.count.min(1 << 24));
+    let mut faces = Vec::with_capacity(el.count.min(rows.max_rows()));
     if let [only] = el.props.as_slice()
         && let PropKind::List { count, item } = only.kind
         && rows.faces_fast(el, count, item, num_vertices, &mut faces)?

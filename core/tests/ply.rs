@@ -445,3 +445,22 @@ property uchar flags\nend_header\n"
     let e = error_of(&b);
     assert!(e.contains("face 0: vertex index -2 is out of range"), "{e}");
 }
+
+/// Absurd header counts give errors, not huge allocations.
+#[test]
+fn absurd_counts() {
+    let e = error_of(
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\n\
+property float y\nproperty float z\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0",
+    );
+    assert!(e.contains("truncated: vertex 1 of 1000000000000"), "{e}");
+    let e = error_of(
+        b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n\
+property float z\nelement face 1000000000000\nproperty list uchar int vertex_indices\n\
+end_header\n0 0 0\n3 0 0 0\n",
+    );
+    assert!(
+        e.contains("declares 1000000000000 face rows but the file ends after 1"),
+        "{e}"
+    );
+}
