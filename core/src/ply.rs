@@ -747,20 +747,18 @@ impl Rows for BinaryRows<'_> {
         stride: usize,
         mut f: F,
     ) -> Result<bool> {
+        if stride == 0 {
+            // Only elements without properties, which `skip_element` handles itself.
+            return Ok(false);
+        }
         let rest = &self.body[self.pos..];
-        let available = rest.len().checked_div(stride).unwrap_or(usize::MAX);
+        let available = rest.len() / stride;
         if available < el.count {
             return Err(self.truncated(el, available));
         }
         let len = stride * el.count;
-        if stride > 0 {
-            for (i, row) in rest[..len].chunks_exact(stride).enumerate() {
-                f(i, row, self.big_endian)?;
-            }
-        } else {
-            for i in 0..el.count {
-                f(i, &[], self.big_endian)?;
-            }
+        for (i, row) in rest[..len].chunks_exact(stride).enumerate() {
+            f(i, row, self.big_endian)?;
         }
         self.pos += len;
         Ok(true)
@@ -1138,6 +1136,10 @@ fn skip_list<R: Rows>(
 }
 
 fn skip_element<R: Rows>(rows: &mut R, el: &Element) -> Result<()> {
+    if el.props.is_empty() {
+        // Rows without properties take no bytes (binary) or are blank lines (ASCII, skipped).
+        return Ok(());
+    }
     if let Some(stride) = el.fixed_stride()
         && rows.fixed_rows(el, stride, |_, _, _| Ok(()))?
     {

@@ -464,3 +464,21 @@ end_header\n0 0 0\n3 0 0 0\n",
         "{e}"
     );
 }
+
+/// Elements without properties take no room in the body, whatever their count.
+#[test]
+fn elements_without_properties() {
+    let m = Mesh {
+        vertices: vec![[1.0, 2.0, 3.0]],
+        ..Default::default()
+    };
+    for enc in [PlyEncoding::Ascii, PlyEncoding::BinaryBigEndian] {
+        let bytes = to_bytes(&m, enc);
+        let text = String::from_utf8_lossy(&bytes).into_owned();
+        let at = text.find("element vertex").unwrap();
+        let mut edited = bytes[..at].to_vec();
+        edited.extend(b"element marker 1000000000000\n");
+        edited.extend(&bytes[at..]);
+        assert_eq!(from_bytes(&edited).unwrap(), m, "{enc:?}");
+    }
+}
