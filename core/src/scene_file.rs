@@ -2,18 +2,18 @@
 //!
 //! Arrays (all little-endian, row-major):
 //!
-//! | array        | dtype | shape    | content                                    |
-//! |--------------|-------|----------|--------------------------------------------|
-//! | `xyz`        | F32   | [N, 3]   | point positions                            |
-//! | `rgb`        | U8    | [N, 3]   | point colours                              |
-//! | `normal`     | F32   | [N, 3]   | point normals                              |
-//! | `superpoint` | U32   | [N]      | superpoint id of every point, `0..K`       |
-//! | `sp_feature` | F32   | [K, C]   | semantic features (omitted when none)      |
-//! | `nbr_offset` | U32   | [K + 1]  | contact neighbours, CSR offsets            |
-//! | `nbr_id`     | U32   | [E]      | contact neighbours, CSR ids                |
-//! | `adj_offset` | U32   | [K + 1]  | distance adjacency, CSR offsets            |
-//! | `adj_id`     | U32   | [E2]     | distance adjacency, CSR ids                |
-//! | `faces`      | U32   | [F, 3]   | mesh triangles (omitted when none)         |
+//! | array        | dtype | shape     | content                                    |
+//! |--------------|-------|-----------|--------------------------------------------|
+//! | `xyz`        | F32   | `[N, 3]`  | point positions                            |
+//! | `rgb`        | U8    | `[N, 3]`  | point colours                              |
+//! | `normal`     | F32   | `[N, 3]`  | point normals                              |
+//! | `superpoint` | U32   | `[N]`     | superpoint id of every point, `0..K`       |
+//! | `sp_feature` | F32   | `[K, C]`  | semantic features (omitted when none)      |
+//! | `nbr_offset` | U32   | `[K + 1]` | contact neighbours, CSR offsets            |
+//! | `nbr_id`     | U32   | `[E]`     | contact neighbours, CSR ids                |
+//! | `adj_offset` | U32   | `[K + 1]` | distance adjacency, CSR offsets            |
+//! | `adj_id`     | U32   | `[E2]`    | distance adjacency, CSR ids                |
+//! | `faces`      | U32   | `[F, 3]`  | mesh triangles (omitted when none)         |
 //!
 //! The safetensors metadata is `{"format": "foundobj-scene", "version": "1", "name": <name>}`.
 //! Arrays the format does not know are ignored, so later versions can add some.
