@@ -91,12 +91,14 @@ fn unguarded_partition<T: Copy, F: Fn(&T, &T) -> bool>(
     pivot: usize,
     less: &F,
 ) -> usize {
+    // The pivot sits before `first` and no swap touches it: read it once.
+    let p = v[pivot];
     loop {
-        while less(&v[first], &v[pivot]) {
+        while less(&v[first], &p) {
             first += 1;
         }
         last -= 1;
-        while less(&v[pivot], &v[last]) {
+        while less(&p, &v[last]) {
             last -= 1;
         }
         if first >= last {
