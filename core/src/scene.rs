@@ -201,16 +201,15 @@ impl Scene {
                 );
             }
         }
-        if let Some(faces) = &self.faces {
-            if let Some(i) = faces
+        if let Some(faces) = &self.faces
+            && let Some(i) = faces
                 .iter()
                 .position(|f| f.iter().any(|&v| v as usize >= n))
-            {
-                return bad(
-                    "faces",
-                    format!("face {i} {:?} refers to a vertex beyond {n}", faces[i]),
-                );
-            }
+        {
+            return bad(
+                "faces",
+                format!("face {i} {:?} refers to a vertex beyond {n}", faces[i]),
+            );
         }
         Ok(())
     }
