@@ -6,6 +6,9 @@
 //! takes ≈1.7 s on such a scene); `evaluate` measures the in-memory protocol alone.
 //! Set `FOUNDOBJ_EVAL_BENCH_DIR` to write the files to (and keep them in) that folder instead.
 
+// criterion_group! generates an undocumented public function.
+#![allow(missing_docs)]
+
 use std::io::Write;
 use std::path::Path;
 
@@ -76,7 +79,11 @@ fn write_scene(root: &Path) {
         masks.push((verts[..60.min(verts.len())].to_vec(), *label)); // too small
     }
     while masks.len() < 164 {
-        let src = if masks.len() % 2 == 0 { &floor } else { &wall };
+        let src = if masks.len().is_multiple_of(2) {
+            &floor
+        } else {
+            &wall
+        };
         let start = rng.random_range(0..src.len() - 3_000);
         masks.push((
             src[start..start + rng.random_range(200..3_000)].to_vec(),

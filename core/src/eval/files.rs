@@ -237,16 +237,17 @@ const HI_MASK: u64 = 0x00F0_00F0_00F0_00F0;
 const HI_BITS: u64 = 0x0030_0030_0030_0030;
 /// The low nibbles of the digit bytes (the digit values).
 const LO_MASK: u64 = 0x000F_000F_000F_000F;
-/// 32 lines `"0\n"`.
-const ZERO_BLOCK: [u8; 64] = {
-    let mut b = [b'\n'; 64];
-    let mut k = 0;
-    while k < 64 {
-        b[k] = b'0';
-        k += 2;
+/// Whether the 64 bytes `block` are 32 lines `"0\n"` (inline word compares, no memcmp call).
+#[inline(always)]
+fn is_zero_block(block: &[u8]) -> bool {
+    let mut diff = 0u64;
+    for chunk in block.chunks_exact(8) {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(chunk);
+        diff |= u64::from_le_bytes(word) ^ FOUR_ZEROS;
     }
-    b
-};
+    diff == 0
+}
 /// `"0\n0\n0\n0\n"`.
 const FOUR_ZEROS: u64 = u64::from_le_bytes(*b"0\n0\n0\n0\n");
 
@@ -259,7 +260,7 @@ pub(super) fn parse_mask(bytes: &[u8], path: &Path, num_vertices: usize) -> Resu
     let len = bytes.len();
     while i < len {
         // Fastest path: 32 lines "0\n" at once (most of a mask file).
-        if bytes.get(i..i + 64) == Some(&ZERO_BLOCK[..]) {
+        if bytes.get(i..i + 64).is_some_and(is_zero_block) {
             line += 32;
             i += 64;
             continue;

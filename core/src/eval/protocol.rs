@@ -397,9 +397,9 @@ mod tests {
     fn thresholds_match_numpy_arange() {
         let delta = (0.5f64 + 0.05) - 0.5;
         assert_eq!(delta, 0.050000000000000044);
-        for i in 0..9 {
+        for (i, &th) in IOU_THRESHOLDS[..9].iter().enumerate() {
             let v = if i == 0 { 0.5 } else { 0.5 + i as f64 * delta };
-            assert_eq!(v, IOU_THRESHOLDS[i], "threshold {i}");
+            assert_eq!(v, th, "threshold {i}");
         }
         assert_eq!(IOU_THRESHOLDS[9], 0.25);
     }
