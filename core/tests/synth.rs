@@ -43,10 +43,7 @@ fn counts(room: &SynthRoom) -> Vec<usize> {
 
 /// Room extents from the floor's bounding box.
 fn floor_box(room: &SynthRoom) -> &SynthObject {
-    room.objects
-        .iter()
-        .find(|o| o.nyu40 == 2)
-        .expect("a floor")
+    room.objects.iter().find(|o| o.nyu40 == 2).expect("a floor")
 }
 
 /// Gap between two boxes (0 when they overlap), the largest per-axis separation.
@@ -61,7 +58,11 @@ fn deterministic_per_seed() {
     let p = small_params();
     let a = generate_room(3, &p).unwrap();
     assert_eq!(&a, &rooms()[3], "same seed, same room");
-    assert_ne!(a.mesh.vertices, rooms()[4].mesh.vertices, "different seeds differ");
+    assert_ne!(
+        a.mesh.vertices,
+        rooms()[4].mesh.vertices,
+        "different seeds differ"
+    );
 }
 
 #[test]
@@ -71,20 +72,33 @@ fn mesh_is_valid_and_labelled() {
         assert!(n > 0);
         assert_eq!(room.nyu40.len(), n, "seed {s}: nyu40 per vertex");
         assert_eq!(room.instance.len(), n, "seed {s}: instance per vertex");
-        assert_eq!(room.mesh.colors.as_ref().map(Vec::len), Some(n), "seed {s}: colours");
+        assert_eq!(
+            room.mesh.colors.as_ref().map(Vec::len),
+            Some(n),
+            "seed {s}: colours"
+        );
         assert!(
             room.mesh.vertices.iter().flatten().all(|c| c.is_finite()),
             "seed {s}: NaN"
         );
         let mut referenced = vec![false; n];
         for f in &room.mesh.faces {
-            assert!(f.iter().all(|&v| (v as usize) < n), "seed {s}: bad face {f:?}");
-            assert!(f[0] != f[1] && f[1] != f[2] && f[0] != f[2], "seed {s}: degenerate face");
+            assert!(
+                f.iter().all(|&v| (v as usize) < n),
+                "seed {s}: bad face {f:?}"
+            );
+            assert!(
+                f[0] != f[1] && f[1] != f[2] && f[0] != f[2],
+                "seed {s}: degenerate face"
+            );
             for &v in f {
                 referenced[v as usize] = true;
             }
         }
-        assert!(referenced.iter().all(|&r| r), "seed {s}: unreferenced vertex");
+        assert!(
+            referenced.iter().all(|&r| r),
+            "seed {s}: unreferenced vertex"
+        );
         // Grids: about two triangles per vertex (a point cloud or a triangle soup would not be).
         assert!(
             room.mesh.faces.len() as f64 > 1.6 * n as f64,
@@ -95,11 +109,20 @@ fn mesh_is_valid_and_labelled() {
             assert_eq!(o.instance as usize, i, "seed {s}: instance index");
         }
         for (v, (&c, &i)) in room.nyu40.iter().zip(&room.instance).enumerate() {
-            assert!((i as usize) < room.objects.len(), "seed {s}: vertex {v} instance");
-            assert_eq!(c, room.objects[i as usize].nyu40, "seed {s}: vertex {v} class");
+            assert!(
+                (i as usize) < room.objects.len(),
+                "seed {s}: vertex {v} instance"
+            );
+            assert_eq!(
+                c, room.objects[i as usize].nyu40,
+                "seed {s}: vertex {v} class"
+            );
         }
         let classes: BTreeSet<u32> = room.objects.iter().map(|o| o.nyu40).collect();
-        assert!(classes.contains(&1) && classes.contains(&2), "seed {s}: walls and floor");
+        assert!(
+            classes.contains(&1) && classes.contains(&2),
+            "seed {s}: walls and floor"
+        );
         assert_eq!(room.objects.iter().filter(|o| o.nyu40 == 1).count(), 4);
         for o in room.furniture() {
             assert!(EVALUATED.contains(&o.nyu40), "seed {s}: class {}", o.nyu40);
@@ -119,7 +142,10 @@ fn vertex_and_object_counts() {
             "seed {s}: {n} vertices"
         );
         let furniture = room.furniture().count();
-        assert!((4..=15).contains(&furniture), "seed {s}: {furniture} objects");
+        assert!(
+            (4..=15).contains(&furniture),
+            "seed {s}: {furniture} objects"
+        );
         let c = counts(room);
         for o in room.furniture() {
             assert!(
@@ -148,7 +174,10 @@ fn classes_vary_across_rooms() {
         .iter()
         .flat_map(|r| r.furniture().map(|o| o.nyu40))
         .collect();
-    assert!(classes.len() >= 6, "classes over {SEEDS} rooms: {classes:?}");
+    assert!(
+        classes.len() >= 6,
+        "classes over {SEEDS} rooms: {classes:?}"
+    );
 }
 
 #[test]
@@ -198,7 +227,11 @@ fn objects_stand_on_the_floor_and_contact_faces_are_hidden() {
             if !hung.contains(&o.class_name) {
                 assert!(o.bbox_min[2] < 0.03, "seed {s}: {} floats", o.class_name);
             }
-            assert!(o.bbox_min[2] > -0.02, "seed {s}: {} below the floor", o.class_name);
+            assert!(
+                o.bbox_min[2] > -0.02,
+                "seed {s}: {} below the floor",
+                o.class_name
+            );
         }
         // No furniture face looks down at the floor from within 2 cm: bottoms are unobserved.
         let v = &room.mesh.vertices;
@@ -421,14 +454,21 @@ fn mixed_and_empty_superpoints() {
     let p = FeatureParams {
         noise_sigma: 0.0,
         spatial_sigma: 0.0,
+        bleed_weight: 0.0,
         ..FeatureParams::default()
     };
     let f = simulate_sp_features(room, &sp, 5, &p, 3).unwrap();
     let c_floor = cos(f.row(2), f.row(0));
     let c_wall = cos(f.row(2), f.row(1));
     let c_pure = cos(f.row(0), f.row(1));
-    assert!(c_floor > c_pure + 0.1 && c_wall > c_pure + 0.1, "{c_floor} {c_wall} {c_pure}");
-    assert!(f.row(4).iter().all(|&x| x == 0.0), "empty superpoint has a zero row");
+    assert!(
+        c_floor > c_pure + 0.1 && c_wall > c_pure + 0.1,
+        "{c_floor} {c_wall} {c_pure}"
+    );
+    assert!(
+        f.row(4).iter().all(|&x| x == 0.0),
+        "empty superpoint has a zero row"
+    );
 }
 
 #[test]
@@ -454,4 +494,44 @@ fn feature_arguments_are_checked() {
         ..p
     };
     assert!(simulate_sp_features(room, &zeros, 1, &bad, 0).is_err());
+}
+
+#[test]
+fn features_bleed_across_object_borders() {
+    let room = &rooms()[0];
+    // 0: furniture points within 4 cm of the floor (leg and base bottoms), 1: floor, 2: rest.
+    let sp: Vec<u32> = room
+        .mesh
+        .vertices
+        .iter()
+        .zip(&room.instance)
+        .map(|(p, &i)| {
+            let o = &room.objects[i as usize];
+            if o.nyu40 == 2 {
+                1
+            } else if !o.is_structural() && p[2] < 0.04 {
+                0
+            } else {
+                2
+            }
+        })
+        .collect();
+    assert!(sp.contains(&0));
+    let sharp = FeatureParams {
+        noise_sigma: 0.0,
+        spatial_sigma: 0.0,
+        bleed_weight: 0.0,
+        ..FeatureParams::default()
+    };
+    let blurred = FeatureParams {
+        bleed_weight: 0.4,
+        ..sharp.clone()
+    };
+    let a = simulate_sp_features(room, &sp, 3, &sharp, 1).unwrap();
+    let b = simulate_sp_features(room, &sp, 3, &blurred, 1).unwrap();
+    let (ca, cb) = (cos(a.row(0), a.row(1)), cos(b.row(0), b.row(1)));
+    assert!(
+        cb > ca + 0.1,
+        "bleeding pulls object bottoms towards the floor: {ca} → {cb}"
+    );
 }

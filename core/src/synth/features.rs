@@ -2,6 +2,8 @@
 //! one random prototype per class (shared across a dataset), related classes partly aligned,
 //! a small perturbation per instance, a smooth spatial drift, noise per superpoint.
 
+use std::collections::HashMap;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -84,12 +86,20 @@ fn check(params: &FeatureParams) -> Result<()> {
         ("noise_sigma", params.noise_sigma),
         ("spatial_sigma", params.spatial_sigma),
         ("family_similarity", params.family_similarity),
+        ("bleed_radius", params.bleed_radius),
+        ("bleed_weight", params.bleed_weight),
     ] {
         if !v.is_finite() || v < 0.0 {
             return Err(Error::invalid(format!(
                 "simulate_sp_features: {name} must be finite and non-negative, got {v}"
             )));
         }
+    }
+    if params.bleed_weight > 1.0 {
+        return Err(Error::invalid(format!(
+            "simulate_sp_features: bleed_weight must be at most 1, got {}",
+            params.bleed_weight
+        )));
     }
     if params.family_similarity > 1.0 {
         return Err(Error::invalid(format!(
@@ -98,6 +108,71 @@ fn check(params: &FeatureParams) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Boundary bleeding, as image features projected onto points blur across object borders:
+/// every point's cell (side `bleed_radius`) gets the mix of the instance vectors of all points
+/// in its 3×3×3 cell neighbourhood. Returns each vertex's cell and the cells' unit-sum mixes
+/// (empty when bleeding is off).
+fn bleed(room: &SynthRoom, inst_vec: &[Vec<f32>], params: &FeatureParams) -> (Vec<u32>, Vec<f32>) {
+    if params.bleed_weight <= 0.0 || params.bleed_radius <= 0.0 {
+        return (Vec::new(), Vec::new());
+    }
+    let r = params.bleed_radius;
+    let key = |p: &[f32; 3]| p.map(|c| (c / r).floor() as i32);
+    let mut cells: HashMap<[i32; 3], u32> = HashMap::new();
+    let mut hist: Vec<Vec<(u32, u32)>> = Vec::new();
+    let mut keys: Vec<[i32; 3]> = Vec::new();
+    let cell_of: Vec<u32> = room
+        .mesh
+        .vertices
+        .iter()
+        .zip(&room.instance)
+        .map(|(p, &inst)| {
+            let k = key(p);
+            let c = *cells.entry(k).or_insert_with(|| {
+                hist.push(Vec::new());
+                keys.push(k);
+                hist.len() as u32 - 1
+            });
+            let h = &mut hist[c as usize];
+            match h.iter_mut().find(|(i, _)| *i == inst) {
+                Some((_, n)) => *n += 1,
+                None => h.push((inst, 1)),
+            }
+            c
+        })
+        .collect();
+    let dim = params.dim;
+    let mut cell_vec = vec![0.0f32; keys.len() * dim];
+    let mut acc: Vec<(u32, u32)> = Vec::new();
+    for (c, k) in keys.iter().enumerate() {
+        acc.clear();
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(&o) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) else {
+                        continue;
+                    };
+                    for &(inst, n) in &hist[o as usize] {
+                        match acc.iter_mut().find(|(i, _)| *i == inst) {
+                            Some((_, m)) => *m += n,
+                            None => acc.push((inst, n)),
+                        }
+                    }
+                }
+            }
+        }
+        let total: u32 = acc.iter().map(|&(_, n)| n).sum();
+        let row = &mut cell_vec[c * dim..(c + 1) * dim];
+        for &(inst, n) in &acc {
+            let w = n as f32 / total as f32;
+            row.iter_mut()
+                .zip(&inst_vec[inst as usize])
+                .for_each(|(x, y)| *x += w * y);
+        }
+    }
+    (cell_of, cell_vec)
 }
 
 /// See [`super::simulate_sp_features`].
@@ -161,20 +236,33 @@ pub(crate) fn simulate(
             inst_vec.len()
         )));
     }
+    let (cell_of, cell_vec) = bleed(room, &inst_vec, params);
+    let beta = if cell_vec.is_empty() {
+        0.0
+    } else {
+        params.bleed_weight
+    };
     // Mix per superpoint by point counts, and accumulate centroids.
     let mut data = vec![0.0f32; num_superpoints * dim];
     let mut centroid = vec![[0.0f64; 3]; num_superpoints];
     let mut count = vec![0usize; num_superpoints];
-    for ((&s, &inst), p) in superpoint
+    for (v, ((&s, &inst), p)) in superpoint
         .iter()
         .zip(&room.instance)
         .zip(&room.mesh.vertices)
+        .enumerate()
     {
         let s = s as usize;
         let row = &mut data[s * dim..(s + 1) * dim];
         row.iter_mut()
             .zip(&inst_vec[inst as usize])
-            .for_each(|(x, y)| *x += y);
+            .for_each(|(x, y)| *x += (1.0 - beta) * y);
+        if beta > 0.0 {
+            let c = cell_of[v] as usize;
+            row.iter_mut()
+                .zip(&cell_vec[c * dim..(c + 1) * dim])
+                .for_each(|(x, y)| *x += beta * y);
+        }
         for k in 0..3 {
             centroid[s][k] += f64::from(p[k]);
         }

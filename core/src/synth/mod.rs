@@ -66,7 +66,7 @@ impl Default for RoomParams {
             ceiling_probability: 0.3,
             noise_sigma: 0.003,
             color_noise: 2.5,
-            touching_group_probability: 0.85,
+            touching_group_probability: 0.9,
             max_holes: 4,
             unobserved_probability: 0.5,
             min_room_size: 3.0,
@@ -220,6 +220,11 @@ pub struct FeatureParams {
     pub spatial_sigma: f32,
     /// Cosine similarity between prototypes of related classes (chair/sofa, table/desk, …).
     pub family_similarity: f32,
+    /// Cell size of the boundary bleeding, metres (image features blur across object borders
+    /// over about a patch footprint); 0 turns bleeding off.
+    pub bleed_radius: f32,
+    /// Share of a point's feature taken from its neighbourhood's instance mix (0 = none).
+    pub bleed_weight: f32,
 }
 
 impl Default for FeatureParams {
@@ -231,6 +236,8 @@ impl Default for FeatureParams {
             noise_sigma: 0.15,
             spatial_sigma: 0.1,
             family_similarity: 0.25,
+            bleed_radius: 0.08,
+            bleed_weight: 0.3,
         }
     }
 }
@@ -238,8 +245,9 @@ impl Default for FeatureParams {
 /// Simulated semantic features, one unit row per superpoint (`num_superpoints × dim`).
 ///
 /// A superpoint's feature is the normalised point-count-weighted mix of the instance vectors of
-/// the points it covers (each a class prototype plus a small perturbation), plus a smooth
-/// spatial drift and per-superpoint noise, normalised again. A superpoint with no point gets a
+/// the points it covers (each a class prototype plus a small perturbation; each point also
+/// takes `bleed_weight` of the instance mix of its neighbourhood, so features blur across
+/// object borders), plus a smooth spatial drift and per-superpoint noise, normalised again. A superpoint with no point gets a
 /// zero row (as an unobserved superpoint does in FoundObj's DINOv2 files). `seed` draws the
 /// instance perturbations and the noise; the prototypes depend on `params.class_seed` only.
 /// Errors when `superpoint` does not have one id per vertex, an id is not below
