@@ -2,6 +2,8 @@
 //! connected candidate regions of 1–50 superpoints. Sparse (from scratch and incremental)
 //! against a dense K×K formulation (`mᵀW(1−m)` with W as a dense matrix, per candidate, as the
 //! reference's `W·M`), and the bank's verdict.
+// `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
 
 use std::hint::black_box;
 use std::time::Duration;

@@ -259,23 +259,99 @@ pub fn dbscan_f32(points: &[[f32; 3]], eps: f64, min_samples: usize) -> Result<D
     dbscan(&wide, eps, min_samples)
 }
 
+/// Neighbour-cell lists ([`Grid::neighbour_cells`], largest cell first), computed on first use.
+struct NbCache {
+    /// `(start, len)` in `store`; `len == u32::MAX` while not computed.
+    range: Vec<(u32, u32)>,
+    store: Vec<u32>,
+}
+
+impl NbCache {
+    fn new(num_cells: usize) -> Self {
+        NbCache {
+            range: vec![(0, u32::MAX); num_cells],
+            store: Vec::new(),
+        }
+    }
+
+    fn get(&mut self, grid: &Grid, c: usize) -> &[u32] {
+        let (at, len) = self.range[c];
+        if len != u32::MAX {
+            return &self.store[at as usize..(at + len) as usize];
+        }
+        let at = self.store.len();
+        grid.neighbour_cells(c, &mut self.store);
+        self.store[at..].sort_unstable_by_key(|&d| std::cmp::Reverse(grid.cell_len(d as usize)));
+        self.range[c] = (at as u32, (self.store.len() - at) as u32);
+        &self.store[at..]
+    }
+}
+
+/// Cell-count sums over blocks of cells in `O(1)` (a 3-D summed-area table), dense grids only.
+struct BlockSums {
+    dims: [usize; 3],
+    /// `(dims[0] + 1)·(dims[1] + 1)·(dims[2] + 1)` prefix sums.
+    sums: Vec<u32>,
+}
+
+impl BlockSums {
+    /// `count` is indexed by linear cell key.
+    fn new(dims: [usize; 3], count: impl Fn(usize) -> u32) -> Self {
+        let [nx, ny, nz] = dims;
+        let (sx, sy) = (nx + 1, (nx + 1) * (ny + 1));
+        let mut sums = vec![0u32; sy * (nz + 1)];
+        for z in 0..nz {
+            for y in 0..ny {
+                let mut row = 0u32;
+                for x in 0..nx {
+                    row += count(x + nx * (y + ny * z));
+                    let at = (x + 1) + sx * (y + 1) + sy * (z + 1);
+                    // Row sum + the plane below (y) + the slab below (z) − their overlap.
+                    sums[at] = row + sums[at - sx] + sums[at - sy] - sums[at - sx - sy];
+                }
+            }
+        }
+        BlockSums { dims, sums }
+    }
+
+    /// Sum over cells `c ± r` (clamped to the grid).
+    fn around(&self, c: [usize; 3], r: usize) -> usize {
+        let lo: [usize; 3] = std::array::from_fn(|a| c[a].saturating_sub(r));
+        let hi: [usize; 3] = std::array::from_fn(|a| (c[a] + r + 1).min(self.dims[a]));
+        let (sx, sy) = (self.dims[0] + 1, (self.dims[0] + 1) * (self.dims[1] + 1));
+        let at = |x: usize, y: usize, z: usize| i64::from(self.sums[x + sx * y + sy * z]);
+        let total = at(hi[0], hi[1], hi[2])
+            - at(lo[0], hi[1], hi[2])
+            - at(hi[0], lo[1], hi[2])
+            - at(hi[0], hi[1], lo[2])
+            + at(lo[0], lo[1], hi[2])
+            + at(lo[0], hi[1], lo[2])
+            + at(hi[0], lo[1], lo[2])
+            - at(lo[0], lo[1], lo[2]);
+        total as usize
+    }
+}
+
 /// The grid and all per-run state, in cell-sorted point order ("positions").
 struct Grid {
     eps2: f64,
     min_samples: usize,
-    /// Coordinates by position.
-    pts: Vec<[f64; 3]>,
+    /// Coordinates by position, one array per axis.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    zs: Vec<f64>,
     /// Original index by position.
     orig: Vec<u32>,
-    /// Cell of every position.
-    cell_of: Vec<u32>,
     /// Positions of cell `c`: `start[c]..start[c + 1]`.
     start: Vec<u32>,
+    /// Grid coordinates of every cell.
+    coord: Vec<[u32; 3]>,
     /// Tight box of every cell's points.
     bbox: Vec<Aabb>,
-    /// Neighbour cells of every cell (itself included), CSR.
-    nb_off: Vec<u32>,
-    nb: Vec<u32>,
+    dims: [u64; 3],
+    index: CellIndex,
+    /// Point counts over 5×5×5 blocks (dense grids).
+    block: Option<BlockSums>,
 }
 
 impl Grid {
@@ -295,47 +371,64 @@ impl Grid {
         let dims: [u64; 3] = std::array::from_fn(|a| {
             (((bounds.hi[a] - bounds.lo[a]) * inv).floor() as u64 + 1).min(1 << 21)
         });
-        let cell3 = |p: &[f64; 3]| -> [u64; 3] {
-            std::array::from_fn(|a| (((p[a] - bounds.lo[a]) * inv).floor() as u64).min(dims[a] - 1))
-        };
         let key_of = |c: [u64; 3]| c[0] + dims[0] * (c[1] + dims[1] * c[2]);
 
-        let mut keyed: Vec<(u64, u32)> = points
+        let point_keys: Vec<u64> = points
             .iter()
-            .enumerate()
-            .map(|(i, p)| (key_of(cell3(p)), i as u32))
+            .map(|p| {
+                let c: [u64; 3] = std::array::from_fn(|a| {
+                    (((p[a] - bounds.lo[a]) * inv).floor() as u64).min(dims[a] - 1)
+                });
+                key_of(c)
+            })
             .collect();
-        keyed.sort_unstable();
 
-        let mut pts = Vec::with_capacity(n);
-        let mut orig = Vec::with_capacity(n);
-        let mut cell_of = Vec::with_capacity(n);
-        let mut start = Vec::new();
-        let mut keys = Vec::new();
-        let mut bbox: Vec<Aabb> = Vec::new();
-        for (pos, &(key, i)) in keyed.iter().enumerate() {
-            if keys.last() != Some(&key) {
-                keys.push(key);
-                start.push(pos as u32);
-                bbox.push(Aabb::EMPTY);
-            }
-            let p = points[i as usize];
-            bbox.last_mut().expect("a cell was pushed").add(&p);
-            pts.push(p);
-            orig.push(i);
-            cell_of.push((keys.len() - 1) as u32);
-        }
-        start.push(n as u32);
-        let num_cells = keys.len();
-
+        // Points in cell order (by key, then by index): a counting sort over a dense cell
+        // table when the grid is small enough, else a comparison sort and a hash index.
         let total_cells = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
-        let index = if total_cells <= (8 * n as u64).max(1 << 16) {
-            let mut dense = vec![u32::MAX; total_cells as usize];
-            for (c, &k) in keys.iter().enumerate() {
-                dense[k as usize] = c as u32;
+        let dense = total_cells <= (32 * n as u64).max(1 << 18);
+        let mut keys: Vec<u64> = Vec::new();
+        let mut start: Vec<u32> = Vec::new();
+        let mut order = vec![0u32; n];
+        let index = if dense {
+            let mut table = vec![0u32; total_cells as usize];
+            for &k in &point_keys {
+                table[k as usize] += 1;
             }
-            CellIndex::Dense(dense)
+            let mut at = 0u32;
+            for (k, slot) in table.iter_mut().enumerate() {
+                if *slot == 0 {
+                    *slot = u32::MAX;
+                } else {
+                    keys.push(k as u64);
+                    start.push(at);
+                    at += *slot;
+                    *slot = (keys.len() - 1) as u32;
+                }
+            }
+            start.push(at);
+            let mut fill = start.clone();
+            for (i, &k) in point_keys.iter().enumerate() {
+                let c = table[k as usize] as usize;
+                order[fill[c] as usize] = i as u32;
+                fill[c] += 1;
+            }
+            CellIndex::Dense(table)
         } else {
+            let mut keyed: Vec<(u64, u32)> = point_keys
+                .iter()
+                .enumerate()
+                .map(|(i, &k)| (k, i as u32))
+                .collect();
+            keyed.sort_unstable();
+            for (pos, &(k, i)) in keyed.iter().enumerate() {
+                if keys.last() != Some(&k) {
+                    keys.push(k);
+                    start.push(pos as u32);
+                }
+                order[pos] = i;
+            }
+            start.push(n as u32);
             CellIndex::Sparse(
                 keys.iter()
                     .enumerate()
@@ -344,135 +437,204 @@ impl Grid {
             )
         };
 
-        let eps2 = eps * eps;
-        let mut nb_off = Vec::with_capacity(num_cells + 1);
-        let mut nb = Vec::new();
-        nb_off.push(0u32);
-        for c in 0..num_cells {
-            let k = keys[c];
-            let cc = [
-                k % dims[0],
-                (k / dims[0]) % dims[1],
-                k / (dims[0] * dims[1]),
-            ];
-            let first = nb.len();
-            for dz in -2i64..=2 {
-                let z = cc[2] as i64 + dz;
-                if z < 0 || z >= dims[2] as i64 {
-                    continue;
-                }
-                for dy in -2i64..=2 {
-                    let y = cc[1] as i64 + dy;
-                    if y < 0 || y >= dims[1] as i64 {
-                        continue;
-                    }
-                    for dx in -2i64..=2 {
-                        let x = cc[0] as i64 + dx;
-                        if x < 0 || x >= dims[0] as i64 {
-                            continue;
-                        }
-                        let Some(d) = index.get(key_of([x as u64, y as u64, z as u64])) else {
-                            continue;
-                        };
-                        if bbox[c].min_d2_box(&bbox[d as usize]) <= eps2 * OUTSIDE {
-                            nb.push(d);
-                        }
-                    }
-                }
+        let (mut xs, mut ys, mut zs) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        let mut bbox = vec![Aabb::EMPTY; keys.len()];
+        for c in 0..keys.len() {
+            for &i in &order[start[c] as usize..start[c + 1] as usize] {
+                let p = points[i as usize];
+                bbox[c].add(&p);
+                xs.push(p[0]);
+                ys.push(p[1]);
+                zs.push(p[2]);
             }
-            // Largest cells first: neighbour counting reaches min_samples sooner.
-            nb[first..].sort_unstable_by_key(|&d| {
-                std::cmp::Reverse(start[d as usize + 1] - start[d as usize])
-            });
-            nb_off.push(nb.len() as u32);
         }
+        let coord: Vec<[u32; 3]> = keys
+            .iter()
+            .map(|&k| {
+                [
+                    (k % dims[0]) as u32,
+                    ((k / dims[0]) % dims[1]) as u32,
+                    (k / (dims[0] * dims[1])) as u32,
+                ]
+            })
+            .collect();
+        let block = match &index {
+            CellIndex::Dense(table) => Some(BlockSums::new(dims.map(|v| v as usize), |k| {
+                match table[k] {
+                    u32::MAX => 0,
+                    c => start[c as usize + 1] - start[c as usize],
+                }
+            })),
+            CellIndex::Sparse(_) => None,
+        };
+        let orig = order;
         Grid {
-            eps2,
+            eps2: eps * eps,
             min_samples,
-            pts,
+            xs,
+            ys,
+            zs,
             orig,
-            cell_of,
             start,
+            coord,
             bbox,
-            nb_off,
-            nb,
+            dims,
+            index,
+            block,
         }
+    }
+
+    fn num_cells(&self) -> usize {
+        self.bbox.len()
     }
 
     fn cell_len(&self, c: usize) -> usize {
         (self.start[c + 1] - self.start[c]) as usize
     }
 
-    fn neighbours(&self, c: usize) -> &[u32] {
-        &self.nb[self.nb_off[c] as usize..self.nb_off[c + 1] as usize]
+    fn cell_range(&self, c: usize) -> std::ops::Range<usize> {
+        self.start[c] as usize..self.start[c + 1] as usize
+    }
+
+    fn point(&self, pos: usize) -> [f64; 3] {
+        [self.xs[pos], self.ys[pos], self.zs[pos]]
+    }
+
+    /// Appends the non-empty cells in the 5×5×5 block around `c` (itself included) whose box
+    /// comes within `eps` of `c`'s box to `out`.
+    fn neighbour_cells(&self, c: usize, out: &mut Vec<u32>) {
+        let [cx, cy, cz] = self.coord[c].map(i64::from);
+        let own = &self.bbox[c];
+        let limit = self.eps2 * OUTSIDE;
+        let dims = self.dims.map(|d| d as i64);
+        for z in (cz - 2).max(0)..=(cz + 2).min(dims[2] - 1) {
+            for y in (cy - 2).max(0)..=(cy + 2).min(dims[1] - 1) {
+                let row = (dims[0] * (y + dims[1] * z)) as u64;
+                for x in (cx - 2).max(0)..=(cx + 2).min(dims[0] - 1) {
+                    if let Some(d) = self.index.get(row + x as u64)
+                        && own.min_d2_box(&self.bbox[d as usize]) <= limit
+                    {
+                        out.push(d);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Number of positions in `range` within `eps` of `p` (a branch-free loop).
+    #[inline]
+    fn count_within(&self, p: &[f64; 3], range: std::ops::Range<usize>) -> usize {
+        let eps2 = self.eps2;
+        let (xs, ys, zs) = (
+            &self.xs[range.clone()],
+            &self.ys[range.clone()],
+            &self.zs[range],
+        );
+        xs.iter()
+            .zip(ys)
+            .zip(zs)
+            .map(|((x, y), z)| {
+                let dx = p[0] - x;
+                let dy = p[1] - y;
+                let dz = p[2] - z;
+                usize::from(dx * dx + dy * dy + dz * dz <= eps2)
+            })
+            .sum()
     }
 
     /// Core flags by position.
-    fn core_flags(&self) -> Vec<bool> {
-        let n = self.pts.len();
-        let num_cells = self.bbox.len();
-        let mut core = vec![false; n];
-        for c in 0..num_cells {
-            let upper: usize = self
-                .neighbours(c)
-                .iter()
-                .map(|&d| self.cell_len(d as usize))
-                .sum();
+    fn core_flags(&self, cache: &mut NbCache) -> Vec<bool> {
+        let mut core = vec![false; self.xs.len()];
+        let mut partial = Vec::with_capacity(125);
+        for c in 0..self.num_cells() {
+            if let Some(block) = &self.block {
+                let cc = self.coord[c].map(|v| v as usize);
+                if block.around(cc, 2) < self.min_samples {
+                    continue;
+                }
+            }
+            let nb = cache.get(self, c);
+            let upper: usize = nb.iter().map(|&d| self.cell_len(d as usize)).sum();
             if upper < self.min_samples {
                 continue;
             }
             let own = self.bbox[c];
-            let compact = own.max_d2_box(&own) <= self.eps2 * INSIDE;
-            let range = self.start[c] as usize..self.start[c + 1] as usize;
-            if compact && range.len() >= self.min_samples {
+            let range = self.cell_range(c);
+            if own.max_d2_box(&own) <= self.eps2 * INSIDE && range.len() >= self.min_samples {
                 core[range].fill(true);
                 continue;
             }
             for pos in range {
-                core[pos] = self.is_core(pos, c, upper);
+                core[pos] = self.is_core(pos, nb, upper, &mut partial);
             }
         }
         core
     }
 
-    fn is_core(&self, pos: usize, c: usize, upper: usize) -> bool {
-        let p = &self.pts[pos];
-        let mut count = 0usize;
-        let mut remaining = upper;
-        for &d in self.neighbours(c) {
-            let d = d as usize;
-            let len = self.cell_len(d);
-            let b = &self.bbox[d];
-            if b.max_d2(p) <= self.eps2 * INSIDE {
+    /// Whether the point at `pos` has `min_samples` neighbours among the cells `nb` (largest
+    /// first, `upper` points in all): whole cells by their boxes first, then the undecided
+    /// cells point by point.
+    fn is_core(&self, pos: usize, nb: &[u32], upper: usize, partial: &mut Vec<u32>) -> bool {
+        let p = self.point(pos);
+        let (mut count, mut open, mut rest) = (0usize, 0usize, upper);
+        partial.clear();
+        for &d in nb {
+            let len = self.cell_len(d as usize);
+            rest -= len;
+            let b = &self.bbox[d as usize];
+            if b.max_d2(&p) <= self.eps2 * INSIDE {
                 count += len;
-            } else if b.min_d2(p) <= self.eps2 * OUTSIDE {
-                let cell = &self.pts[self.start[d] as usize..self.start[d + 1] as usize];
-                for (seen, q) in cell.iter().enumerate() {
-                    if rdist(p, q) <= self.eps2 {
-                        count += 1;
-                        if count >= self.min_samples {
-                            return true;
-                        }
-                    } else if count + remaining - seen - 1 < self.min_samples {
-                        return false;
-                    }
+                if count >= self.min_samples {
+                    return true;
                 }
-            }
-            remaining -= len;
-            if count >= self.min_samples {
-                return true;
-            }
-            if count + remaining < self.min_samples {
+            } else if b.min_d2(&p) <= self.eps2 * OUTSIDE {
+                open += len;
+                partial.push(d);
+            } else if count + open + rest < self.min_samples {
                 return false;
+            }
+        }
+        if count + open < self.min_samples {
+            return false;
+        }
+        const CHUNK: usize = 64;
+        for &d in partial.iter() {
+            let range = self.cell_range(d as usize);
+            let mut at = range.start;
+            while at < range.end {
+                let end = (at + CHUNK).min(range.end);
+                count += self.count_within(&p, at..end);
+                open -= end - at;
+                if count >= self.min_samples {
+                    return true;
+                }
+                if count + open < self.min_samples {
+                    return false;
+                }
+                at = end;
             }
         }
         count >= self.min_samples
     }
 
     fn run(self) -> DbscanResult {
-        let n = self.pts.len();
-        let num_cells = self.bbox.len();
-        let core = self.core_flags();
+        let n = self.xs.len();
+        let num_cells = self.num_cells();
+        let mut cache = NbCache::new(num_cells);
+        let core = self.core_flags(&mut cache);
+        if !core.iter().any(|&k| k) {
+            return DbscanResult {
+                labels: vec![-1; n],
+                core: vec![false; n],
+                num_clusters: 0,
+            };
+        }
+        let eps2 = self.eps2;
+        let pt = |pos: u32| self.point(pos as usize);
 
         // Core positions per cell (CSR) and their boxes.
         let mut core_off = Vec::with_capacity(num_cells + 1);
@@ -480,15 +642,30 @@ impl Grid {
         let mut core_box = vec![Aabb::EMPTY; num_cells];
         core_off.push(0u32);
         for c in 0..num_cells {
-            for pos in self.start[c]..self.start[c + 1] {
-                if core[pos as usize] {
-                    core_pos.push(pos);
-                    core_box[c].add(&self.pts[pos as usize]);
+            for pos in self.cell_range(c) {
+                if core[pos] {
+                    core_pos.push(pos as u32);
+                    core_box[c].add(&self.point(pos));
                 }
             }
             core_off.push(core_pos.len() as u32);
         }
         let cores_of = |c: usize| core_off[c] as usize..core_off[c + 1] as usize;
+        let core_block = self.block.as_ref().map(|b| {
+            let (d, index) = (b.dims, &self.index);
+            BlockSums::new(d, |k| match index {
+                CellIndex::Dense(v) if v[k] != u32::MAX => {
+                    let c = v[k] as usize;
+                    core_off[c + 1] - core_off[c]
+                }
+                _ => 0,
+            })
+        });
+        let has_core_near = |c: usize| {
+            core_block
+                .as_ref()
+                .is_none_or(|b| b.around(self.coord[c].map(|v| v as usize), 2) > 0)
+        };
 
         // Union-find: within cells, then across neighbouring cells.
         let mut forest = Forest((0..n as u32).collect());
@@ -498,14 +675,14 @@ impl Grid {
             if cs.len() < 2 {
                 continue;
             }
-            if core_box[c].max_d2_box(&core_box[c]) <= self.eps2 * INSIDE {
+            if core_box[c].max_d2_box(&core_box[c]) <= eps2 * INSIDE {
                 for &q in &cs[1..] {
                     forest.union(cs[0], q);
                 }
             } else {
                 for (i, &a) in cs.iter().enumerate() {
                     for &b in &cs[i + 1..] {
-                        if rdist(&self.pts[a as usize], &self.pts[b as usize]) <= self.eps2 {
+                        if rdist(&pt(a), &pt(b)) <= eps2 {
                             forest.union(a, b);
                         }
                     }
@@ -519,7 +696,7 @@ impl Grid {
             if cs.is_empty() {
                 continue;
             }
-            for &d in self.neighbours(c) {
+            for &d in cache.get(&self, c) {
                 let d = d as usize;
                 let ds = &core_pos[cores_of(d)];
                 if d <= c || ds.is_empty() {
@@ -530,22 +707,22 @@ impl Grid {
                     continue;
                 }
                 let (bc, bd) = (&core_box[c], &core_box[d]);
-                if bc.min_d2_box(bd) > self.eps2 * OUTSIDE {
+                if bc.min_d2_box(bd) > eps2 * OUTSIDE {
                     continue;
                 }
-                if bc.max_d2_box(bd) <= self.eps2 * INSIDE {
+                if bc.max_d2_box(bd) <= eps2 * INSIDE {
                     for &q in cs.iter().chain(ds) {
                         forest.union(cs[0], q);
                     }
                     continue;
                 }
                 'pairs: for &a in cs {
-                    let pa = &self.pts[a as usize];
-                    if bd.min_d2(pa) > self.eps2 * OUTSIDE {
+                    let pa = pt(a);
+                    if bd.min_d2(&pa) > eps2 * OUTSIDE {
                         continue;
                     }
                     for &b in ds {
-                        if rdist(pa, &self.pts[b as usize]) <= self.eps2 {
+                        if rdist(&pa, &pt(b)) <= eps2 {
                             forest.union(a, b);
                             if both_single {
                                 break 'pairs;
@@ -587,41 +764,58 @@ impl Grid {
         }
 
         // Border points: the lowest cluster among core neighbours.
-        for pos in 0..n {
-            if core[pos] {
+        let mut nb: Vec<u32> = Vec::with_capacity(125);
+        for c in 0..num_cells {
+            let range = self.cell_range(c);
+            if core[range.clone()].iter().all(|&k| k) || !has_core_near(c) {
                 continue;
             }
-            let p = &self.pts[pos];
-            let mut best = i32::MAX;
-            for &d in self.neighbours(self.cell_of[pos] as usize) {
-                let d = d as usize;
-                if min_cluster[d] >= best {
+            nb.clear();
+            nb.extend(
+                cache
+                    .get(&self, c)
+                    .iter()
+                    .filter(|&&d| min_cluster[d as usize] != i32::MAX),
+            );
+            if nb.is_empty() {
+                continue;
+            }
+            for pos in range {
+                if core[pos] {
                     continue;
                 }
-                let b = &core_box[d];
-                if b.min_d2(p) > self.eps2 * OUTSIDE {
-                    continue;
-                }
-                if b.max_d2(p) <= self.eps2 * INSIDE {
-                    best = min_cluster[d];
-                } else {
-                    for &q in &core_pos[cores_of(d)] {
-                        let l = label_pos[q as usize];
-                        if l >= best {
-                            break;
-                        }
-                        if rdist(p, &self.pts[q as usize]) <= self.eps2 {
-                            best = l;
-                            break;
+                let p = self.point(pos);
+                let mut best = i32::MAX;
+                for &d in &nb {
+                    let d = d as usize;
+                    if min_cluster[d] >= best {
+                        continue;
+                    }
+                    let b = &core_box[d];
+                    if b.min_d2(&p) > eps2 * OUTSIDE {
+                        continue;
+                    }
+                    if b.max_d2(&p) <= eps2 * INSIDE {
+                        best = min_cluster[d];
+                    } else {
+                        for &q in &core_pos[cores_of(d)] {
+                            let l = label_pos[q as usize];
+                            if l >= best {
+                                break;
+                            }
+                            if rdist(&p, &pt(q)) <= eps2 {
+                                best = l;
+                                break;
+                            }
                         }
                     }
+                    if best == 0 {
+                        break;
+                    }
                 }
-                if best == 0 {
-                    break;
+                if best != i32::MAX {
+                    label_pos[pos] = best;
                 }
-            }
-            if best != i32::MAX {
-                label_pos[pos] = best;
             }
         }
 
