@@ -17,7 +17,7 @@ build: setup
 ## The main job: synthesise a small dataset, prepare it and print its statistics.
 demo: setup
 	$(CARGO_ENV) cargo build --release -p foundobj
-	target/release/foundobj synth scenes --out $(DEMO_DIR) --scenes 4 --seed 1
+	target/release/foundobj synth scenes --out $(DEMO_DIR) --scenes 4 --seed 1 --force
 	target/release/foundobj inspect $(DEMO_DIR)
 
 ## The whole test suite (unit, integration, fixtures, CLI).

@@ -14,6 +14,16 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Synthetic data: `synth scenes` writes a complete prepared dataset with GT.
+    #[command(subcommand)]
+    Synth(commands::synth::Command),
+    /// Import real data (ScanNet scans, FoundObj's processed layout, PLY) into a dataset.
+    Prepare(Box<commands::prepare::Args>),
+    /// Reference baselines written as ScanNet prediction files (score them with `eval`).
+    #[command(subcommand)]
+    Baseline(commands::baseline::Command),
+    /// Per-scene statistics of a dataset (and a full validation of every scene file).
+    Inspect(commands::inspect::Args),
     /// Felzenszwalb superpoints of a mesh, written as ScanNet's segs.json.
     Superpoints(commands::superpoints::Args),
     /// ScanNet instance-segmentation AP of prediction files against GT files.
@@ -31,6 +41,10 @@ fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().command {
+        Command::Synth(command) => commands::synth::run(command),
+        Command::Prepare(args) => commands::prepare::run(*args),
+        Command::Inspect(args) => commands::inspect::run(args),
+        Command::Baseline(command) => commands::baseline::run(command),
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),

@@ -40,7 +40,9 @@ pub fn write_gt(path: &Path, values: &[u32]) -> Result<()> {
 
 /// The 18 NYU40 ids that the ScanNet instance benchmark evaluates (wall, floor and all other
 /// classes are void).
-pub const VALID_CLASS_IDS: [u32; 18] = [3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39];
+pub const VALID_CLASS_IDS: [u32; 18] = [
+    3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39,
+];
 
 /// ScanNet's names of [`VALID_CLASS_IDS`], in the same order.
 pub const VALID_CLASS_NAMES: [&str; 18] = [

@@ -1,21 +1,26 @@
 //! foundobj-core: the scene model and its files, geometry, superpoints, synthetic data,
 //! evaluation and the scoring kernels. Free of libtorch and tokio, so every process reuses it.
 
+pub mod baseline;
 pub mod csr;
 pub mod cutcost;
 pub mod dataset;
 pub mod dbscan;
 pub mod error;
 pub mod eval;
+pub mod export;
 pub mod gt;
+pub mod import;
 pub mod mesh;
+pub mod ncut;
 pub mod neighbours;
 pub mod normals;
 pub mod npy;
 pub mod ply;
-
+pub mod prepare;
 pub mod scene;
 pub mod scene_file;
+pub mod superpoint_stats;
 pub mod superpoints;
 pub mod synth;
 

@@ -91,7 +91,28 @@ pub fn write_scene(path: &Path, scene: &Scene) -> Result<()> {
     ]);
     let bytes = safetensors::serialize(arrays, Some(metadata))
         .map_err(|e| Error::format(path, format!("cannot encode the scene: {e}")))?;
+    let bytes = sorted_header(bytes).map_err(|e| Error::format(path, e))?;
     write_atomic(path, |w| w.write_all(&bytes))
+}
+
+/// safetensors encodes its metadata from a `HashMap`, so key order (and the file's bytes)
+/// would change from run to run. Re-encodes the JSON header with sorted keys, same length
+/// (padding restored), so that the same scene always gives the same file.
+fn sorted_header(mut bytes: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+        .filter(|&n| 8 + n <= bytes.len())
+        .ok_or("encoded scene has no header")?;
+    let header: serde_json::Value =
+        serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| format!("encoded header: {e}"))?;
+    let mut text = serde_json::to_vec(&header).map_err(|e| format!("encoded header: {e}"))?;
+    if text.len() > n {
+        return Err("re-encoded header is longer than the original".into());
+    }
+    text.resize(n, b' ');
+    bytes[8..8 + n].copy_from_slice(&text);
+    Ok(bytes)
 }
 
 /// Reads a scene file written by [`write_scene`] (memory-mapped), checks every array's dtype and

@@ -28,32 +28,7 @@ use std::collections::BTreeMap;
 pub use files::{EvalScene, evaluate_dirs, read_prediction_dir, read_prediction_file};
 pub use protocol::evaluate;
 
-/// The 18 NYU40 class ids that ScanNet's instance benchmark evaluates, in its order.
-pub const VALID_CLASS_IDS: [u32; 18] = [
-    3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39,
-];
-
-/// ScanNet's names of [`VALID_CLASS_IDS`], index for index.
-pub const CLASS_LABELS: [&str; 18] = [
-    "cabinet",
-    "bed",
-    "chair",
-    "sofa",
-    "table",
-    "door",
-    "window",
-    "bookshelf",
-    "picture",
-    "counter",
-    "desk",
-    "curtain",
-    "refrigerator",
-    "shower curtain",
-    "toilet",
-    "sink",
-    "bathtub",
-    "otherfurniture",
-];
+pub use crate::gt::{VALID_CLASS_IDS, VALID_CLASS_NAMES as CLASS_LABELS};
 
 /// The name of the single pooled class in [`EvalMode::ClassAgnostic`] (as FoundObj names it).
 pub const CLASS_AGNOSTIC_LABEL: &str = "class_agnostic";
