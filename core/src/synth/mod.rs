@@ -38,7 +38,10 @@ pub struct RoomParams {
     pub ceiling_probability: f64,
     /// Standard deviation of the vertex jitter along the surface normal, metres.
     pub noise_sigma: f32,
-    /// Standard deviation of the per-channel colour noise, in 0..255 units.
+    /// Standard deviation of the per-channel colour noise, in 0..255 units. FoundObj's
+    /// superpoint weight is normal × colour distance, so colours that round to the same byte
+    /// give weight-0 edges: at 2.5 a room fell into ~100 superpoints, at 6 it gives the several
+    /// hundred of a real scan (REFERENCE §7) with superpoints still ≥ 99 % pure.
     pub color_noise: f32,
     /// Probability that the room holds a group of 2–4 touching same-class objects.
     pub touching_group_probability: f64,
@@ -65,7 +68,7 @@ impl Default for RoomParams {
             max_objects: 15,
             ceiling_probability: 0.3,
             noise_sigma: 0.003,
-            color_noise: 2.5,
+            color_noise: 6.0,
             touching_group_probability: 0.9,
             max_holes: 4,
             unobserved_probability: 0.5,
