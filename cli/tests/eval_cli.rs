@@ -6,7 +6,7 @@ use std::process::Command;
 fn fixtures() -> PathBuf {
     let dir = std::env::var_os("FOUNDOBJ_FIXTURES")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures"));
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures"));
     assert!(
         dir.join("README.md").is_file(),
         "fixtures not found at {}",

@@ -55,7 +55,7 @@ fn kiddo_dbscan(points: &[[f64; 3]], eps: f64, min_samples: usize) -> DbscanResu
             tree.query(p)
                 .within::<SquaredEuclidean<f64>>(eps2)
                 .unsorted()
-                .visit(|item| v.push(item.item as u32));
+                .visit(|item| v.push(item.item));
             v
         })
         .collect();
@@ -105,16 +105,15 @@ fn dump(dir: &Path, name: &str, points: &[[f64; 3]], eps: f64, min_samples: usiz
 }
 
 fn bench(c: &mut Criterion) {
-    let bunny: Vec<[f64; 3]> = read_ply(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/meshes/bunny.ply"),
-    )
-    .map(|m| {
-        m.vertices
-            .iter()
-            .map(|p| p.map(f64::from))
-            .collect::<Vec<_>>()
-    })
-    .unwrap_or_default();
+    let bunny: Vec<[f64; 3]> =
+        read_ply(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/meshes/bunny.ply"))
+            .map(|m| {
+                m.vertices
+                    .iter()
+                    .map(|p| p.map(f64::from))
+                    .collect::<Vec<_>>()
+            })
+            .unwrap_or_default();
     let n = 6000;
     let min = ((0.3 * n as f64) as usize).max(50);
     let cases: Vec<(&str, Vec<[f64; 3]>, f64, usize)> = vec![

@@ -462,15 +462,16 @@ impl Grid {
                 ]
             })
             .collect();
-        let block = match &index {
-            CellIndex::Dense(table) => Some(BlockSums::new(dims.map(|v| v as usize), |k| {
-                match table[k] {
-                    u32::MAX => 0,
-                    c => start[c as usize + 1] - start[c as usize],
-                }
-            })),
-            CellIndex::Sparse(_) => None,
-        };
+        let block =
+            match &index {
+                CellIndex::Dense(table) => Some(BlockSums::new(dims.map(|v| v as usize), |k| {
+                    match table[k] {
+                        u32::MAX => 0,
+                        c => start[c as usize + 1] - start[c as usize],
+                    }
+                })),
+                CellIndex::Sparse(_) => None,
+            };
         let orig = order;
         Grid {
             eps2: eps * eps,

@@ -144,8 +144,10 @@ pub fn superpoint_graphs(
     params: &NeighbourParams,
 ) -> Result<SuperpointGraphs> {
     if params.boundary_knn == 0
-        || !(params.contact_radius > 0.0)
-        || !(params.adjacency_radius > 0.0)
+        || params.contact_radius.is_nan()
+        || params.contact_radius <= 0.0
+        || params.adjacency_radius.is_nan()
+        || params.adjacency_radius <= 0.0
     {
         return Err(Error::invalid(format!(
             "neighbour parameters out of range: {params:?}"

@@ -16,7 +16,10 @@ pub struct NpyArray<T> {
     pub data: Vec<T>,
 }
 
-fn open(path: &Path) -> Result<(NpyFile<BufReader<std::fs::File>>, TypeChar, u64, Vec<usize>)> {
+/// An opened `.npy` file with its element type code, element size and shape.
+type OpenNpy = (NpyFile<BufReader<std::fs::File>>, TypeChar, u64, Vec<usize>);
+
+fn open(path: &Path) -> Result<OpenNpy> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let npy = NpyFile::new(BufReader::new(file))
         .map_err(|e| Error::format(path, format!("not a readable .npy file: {e}")))?;

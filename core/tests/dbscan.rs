@@ -161,7 +161,8 @@ proptest! {
     #[test]
     fn lattice_matches_brute_force(
         points in lattice_points(),
-        eps in prop::sample::select(vec![0.5, 0.7071067811865476, 1.0, 1.2247448713915890, 1.5, 0.25]),
+        // Lattice distances exactly: eps on a boundary (√0.5, 1, √1.5) must count as a neighbour.
+        eps in prop::sample::select(vec![0.5, std::f64::consts::FRAC_1_SQRT_2, 1.0, 1.5f64.sqrt(), 1.5, 0.25]),
         min_samples in 1usize..10,
     ) {
         let got = dbscan(&points, eps, min_samples).unwrap();

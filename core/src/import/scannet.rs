@@ -193,12 +193,12 @@ pub fn import_scan(
 ) -> Result<String> {
     let files = ScanFiles::locate(dir)?;
     let mut mesh = read_ply(&files.mesh)?;
-    if let Some(meta) = &files.meta {
-        if let Some(m) = read_axis_alignment(meta)? {
-            apply_alignment(&mut mesh.vertices, &m);
-            // Normals follow the aligned faces; stored ones would be in the old frame.
-            mesh.normals = None;
-        }
+    if let Some(meta) = &files.meta
+        && let Some(m) = read_axis_alignment(meta)?
+    {
+        apply_alignment(&mut mesh.vertices, &m);
+        // Normals follow the aligned faces; stored ones would be in the old frame.
+        mesh.normals = None;
     }
     let segs = match &files.segs {
         Some(path) => {

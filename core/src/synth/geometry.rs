@@ -22,9 +22,9 @@ impl Aabb {
 
     /// Extends the box to contain `p`.
     pub fn grow(&mut self, p: [f32; 3]) {
-        for a in 0..3 {
-            self.min[a] = self.min[a].min(p[a]);
-            self.max[a] = self.max[a].max(p[a]);
+        for ((lo, hi), c) in self.min.iter_mut().zip(&mut self.max).zip(p) {
+            *lo = lo.min(c);
+            *hi = hi.max(c);
         }
     }
 
