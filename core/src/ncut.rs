@@ -366,81 +366,120 @@ fn dense_second(n: usize, apply: &Operator<'_>) -> Option<(f64, Vec<f64>)> {
     ))
 }
 
-/// Second-smallest eigenpair by Lanczos with full reorthogonalisation, growing the Krylov
-/// space until the Ritz pair's residual is small (or the space is the whole space).
+/// Second-smallest eigenpair by Lanczos with full reorthogonalisation. The Krylov space grows
+/// (80, 160, 320, … steps, never restarted) until the Ritz pair's residual is small or the
+/// space is the whole space.
 fn lanczos_second(n: usize, apply: &Operator<'_>) -> Option<(f64, Vec<f64>)> {
+    let mut krylov = Krylov::new(n);
     let mut steps = 80.min(n);
     loop {
-        let (lambda, v, residual) = lanczos(n, steps, apply)?;
-        if residual < 1e-7 || steps == n {
+        let exhausted = !krylov.extend(steps, apply);
+        let (lambda, v, residual) = krylov.second_ritz_pair(apply)?;
+        if residual < 1e-7 || exhausted || krylov.len() >= n {
             return Some((lambda, v));
         }
         steps = (steps * 2).min(n);
     }
 }
 
-fn lanczos(n: usize, steps: usize, apply: &Operator<'_>) -> Option<(f64, Vec<f64>, f64)> {
-    // Deterministic start vector (splitmix64 in [-1, 1]).
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut q: Vec<f64> = (0..n)
-        .map(|_| {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) as f64 / u64::MAX as f64) * 2.0 - 1.0
-        })
-        .collect();
-    normalise(&mut q);
-    let mut basis: Vec<Vec<f64>> = vec![q];
-    let (mut alpha, mut beta) = (Vec::new(), Vec::new());
-    let mut w = vec![0f64; n];
-    for step in 0..steps {
-        apply(&basis[step], &mut w);
-        let a = dot(&w, &basis[step]);
-        alpha.push(a);
-        // Full reorthogonalisation (twice is enough).
-        for _ in 0..2 {
-            for b in &basis {
-                let c = dot(&w, b);
-                w.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
+/// An orthonormal Krylov basis with the Lanczos tridiagonal coefficients.
+struct Krylov {
+    basis: Vec<Vec<f64>>,
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+    /// The next (unnormalised) residual vector, once the last basis vector has been applied.
+    next: Option<Vec<f64>>,
+}
+
+impl Krylov {
+    /// A basis holding one deterministic start vector (splitmix64 in [-1, 1]).
+    fn new(n: usize) -> Self {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut q: Vec<f64> = (0..n)
+            .map(|_| {
+                state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                ((z ^ (z >> 31)) as f64 / u64::MAX as f64) * 2.0 - 1.0
+            })
+            .collect();
+        normalise(&mut q);
+        Krylov {
+            basis: vec![q],
+            alpha: Vec::new(),
+            beta: Vec::new(),
+            next: None,
+        }
+    }
+
+    /// Number of Lanczos steps taken (the size of the tridiagonal matrix).
+    fn len(&self) -> usize {
+        self.alpha.len()
+    }
+
+    /// Takes steps until there are `steps` of them. Returns false when the space became
+    /// invariant (no further direction exists).
+    fn extend(&mut self, steps: usize, apply: &Operator<'_>) -> bool {
+        let n = self.basis[0].len();
+        while self.alpha.len() < steps {
+            if let Some(w) = self.next.take() {
+                let norm = dot(&w, &w).sqrt();
+                if norm < 1e-12 {
+                    return false;
+                }
+                self.beta.push(norm);
+                self.basis.push(w.iter().map(|x| x / norm).collect());
+            }
+            let last = self.basis.last().expect("the basis starts with one vector");
+            let mut w = vec![0f64; n];
+            apply(last, &mut w);
+            self.alpha.push(dot(&w, last));
+            // Full reorthogonalisation (twice is enough).
+            for _ in 0..2 {
+                for b in &self.basis {
+                    let c = dot(&w, b);
+                    w.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
+                }
+            }
+            self.next = Some(w);
+        }
+        true
+    }
+
+    /// The second-smallest Ritz pair (unit vector) and its residual `‖Av − λv‖`.
+    fn second_ritz_pair(&self, apply: &Operator<'_>) -> Option<(f64, Vec<f64>, f64)> {
+        let m = self.alpha.len();
+        let n = self.basis[0].len();
+        let mut t = DMatrix::<f64>::zeros(m, m);
+        for i in 0..m {
+            t[(i, i)] = self.alpha[i];
+            if i + 1 < m {
+                t[(i, i + 1)] = self.beta[i];
+                t[(i + 1, i)] = self.beta[i];
             }
         }
-        let norm = dot(&w, &w).sqrt();
-        if step + 1 == steps || norm < 1e-12 {
-            break;
+        let eig = SymmetricEigen::new(t);
+        let mut order: Vec<usize> = (0..m).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+        let k = *order.get(1)?;
+        let mut v = vec![0f64; n];
+        for (i, b) in self.basis.iter().enumerate().take(m) {
+            let c = eig.eigenvectors[(i, k)];
+            v.iter_mut().zip(b).for_each(|(x, y)| *x += c * y);
         }
-        beta.push(norm);
-        basis.push(w.iter().map(|x| x / norm).collect());
+        normalise(&mut v);
+        let mut w = vec![0f64; n];
+        apply(&v, &mut w);
+        let lambda = eig.eigenvalues[k];
+        let residual = w
+            .iter()
+            .zip(&v)
+            .map(|(a, b)| (a - lambda * b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        Some((lambda, v, residual))
     }
-    let m = alpha.len();
-    let mut t = DMatrix::<f64>::zeros(m, m);
-    for i in 0..m {
-        t[(i, i)] = alpha[i];
-        if i + 1 < m {
-            t[(i, i + 1)] = beta[i];
-            t[(i + 1, i)] = beta[i];
-        }
-    }
-    let eig = SymmetricEigen::new(t);
-    let mut order: Vec<usize> = (0..m).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let k = *order.get(1)?;
-    let mut v = vec![0f64; n];
-    for (i, b) in basis.iter().enumerate().take(m) {
-        let c = eig.eigenvectors[(i, k)];
-        v.iter_mut().zip(b).for_each(|(x, y)| *x += c * y);
-    }
-    normalise(&mut v);
-    apply(&v, &mut w);
-    let lambda = eig.eigenvalues[k];
-    let residual = w
-        .iter()
-        .zip(&v)
-        .map(|(a, b)| (a - lambda * b).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    Some((lambda, v, residual))
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
