@@ -236,6 +236,16 @@ impl Dataset {
         path.is_file().then_some(path)
     }
 
+    /// Writes the ScanNet benchmark GT of `scene` (one value per vertex) to `gt/<scene>.txt`,
+    /// creating `gt/` when needed. Only importers call this; nothing that trains reads it.
+    pub fn write_gt(&self, scene: &str, values: &[u32]) -> Result<()> {
+        check_scene_name(scene)
+            .map_err(|problem| Error::invalid(format!("scene name {scene:?}: {problem}")))?;
+        let dir = self.root.join("gt");
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        crate::gt::write_gt(&dir.join(format!("{scene}.txt")), values)
+    }
+
     fn check_features(&self, scene: &Scene, path: &Path) -> Result<()> {
         let dim = self.manifest.feature_dim;
         match (&scene.sp_feature, self.has_features(&scene.name)) {

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use crate::csr::Csr;
 use crate::dataset::Dataset;
-use crate::gt::{gt_value, write_gt};
+use crate::gt::gt_value;
 use crate::mesh::Mesh;
 use crate::neighbours::SuperpointGraphs;
 use crate::npy::{read_f32, read_i64};
@@ -296,15 +296,7 @@ pub fn import_scene(
                 }
             })
             .collect();
-        std::fs::create_dir_all(dataset.root().join("gt"))
-            .map_err(|e| Error::io(dataset.root(), e))?;
-        write_gt(
-            &dataset
-                .root()
-                .join("gt")
-                .join(format!("{}.txt", scene.name)),
-            &gt,
-        )?;
+        dataset.write_gt(&scene.name, &gt)?;
     }
     dataset.add_to_split(scene.split, &scene.name);
     Ok(with_features)

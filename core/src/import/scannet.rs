@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::dataset::Dataset;
-use crate::gt::{gt_value, write_gt};
+use crate::gt::gt_value;
 use crate::ply::read_ply;
 use crate::prepare::{PrepareConfig, prepare_scene};
 use crate::superpoints::read_segs_json;
@@ -232,15 +232,7 @@ pub fn import_scan(
     dataset.write_scene(&prepared.scene)?;
     if let (Some(agg), Some(labels), Some(segs)) = (&files.aggregation, labels, &segs) {
         let gt = scan_gt(agg, segs, labels)?;
-        std::fs::create_dir_all(dataset.root().join("gt"))
-            .map_err(|e| Error::io(dataset.root(), e))?;
-        write_gt(
-            &dataset
-                .root()
-                .join("gt")
-                .join(format!("{}.txt", files.name)),
-            &gt,
-        )?;
+        dataset.write_gt(&files.name, &gt)?;
     }
     dataset.add_to_split(split, &files.name);
     dataset.save_manifest()?;

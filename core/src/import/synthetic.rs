@@ -7,7 +7,6 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::dataset::{Dataset, DatasetManifest};
-use crate::gt::write_gt;
 use crate::prepare::{PrepareConfig, prepare_scene};
 use crate::synth::{FeatureParams, RoomParams, generate_room, simulate_sp_features};
 use crate::{Error, Result};
@@ -99,8 +98,6 @@ pub fn write_synthetic_dataset(
             without_features: Vec::new(),
         },
     )?;
-    let gt_dir = out.join("gt");
-    std::fs::create_dir_all(&gt_dir).map_err(|e| Error::io(&gt_dir, e))?;
     (0..params.scenes)
         .into_par_iter()
         .try_for_each(|i| -> Result<()> {
@@ -117,7 +114,7 @@ pub fn write_synthetic_dataset(
                 derive_seed(params.seed, 2, i as u64),
             )?);
             dataset.write_scene(&scene)?;
-            write_gt(&gt_dir.join(format!("{name}.txt")), &room.gt_values())?;
+            dataset.write_gt(&name, &room.gt_values())?;
             on_scene(&name);
             Ok(())
         })?;
