@@ -1,0 +1,240 @@
+//! Geometric verification of candidates (REFERENCE §3.1, §3.4): bounding-box centring and
+//! isotropic scaling to longest side 1, occupancy grid, batched forward, the gate, the shift
+//! `p − c(p)`, DBSCAN, and the exactly-one-cluster rule.
+
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+use foundobj_core::dbscan::dbscan_f32;
+
+use super::{CenterField, CenterFieldError, Result};
+
+/// Thresholds of the verification; defaults are the reference's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct VerifyParams {
+    /// The gate needs more than this many points with `‖c‖ > gate_norm` (50).
+    pub gate_min_points: usize,
+    /// Field norm a point must exceed to count for the gate (0.1, normalised units).
+    pub gate_norm: f32,
+    /// DBSCAN radius in normalised units (0.05).
+    pub eps: f64,
+    /// `min_samples = max(⌊min_samples_fraction · n⌋, min_samples_floor)` (0.3).
+    pub min_samples_fraction: f64,
+    /// Lower bound of `min_samples` (50).
+    pub min_samples_floor: usize,
+    /// Candidates per forward pass (16).
+    pub batch_size: usize,
+}
+
+impl Default for VerifyParams {
+    fn default() -> Self {
+        VerifyParams {
+            gate_min_points: 50,
+            gate_norm: 0.1,
+            eps: 0.05,
+            min_samples_fraction: 0.3,
+            min_samples_floor: 50,
+            batch_size: 16,
+        }
+    }
+}
+
+impl VerifyParams {
+    /// DBSCAN's `min_samples` for a candidate of `n` points.
+    pub fn min_samples(&self, n: usize) -> usize {
+        ((self.min_samples_fraction * n as f64).floor() as usize).max(self.min_samples_floor)
+    }
+}
+
+/// The outcome for one candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    /// Whether the shifted points form exactly one DBSCAN cluster (`geometric_ok`).
+    pub pass: bool,
+    /// Fraction of the points in the largest cluster (the reference's `s3d` when `pass`);
+    /// 0 when the gate failed or no cluster formed.
+    pub fraction: f32,
+    /// Number of DBSCAN clusters (0 when the gate failed).
+    pub clusters: usize,
+    /// Number of points of the candidate.
+    pub points: usize,
+}
+
+/// Centres `points` on their bounding-box centre and scales the longest side to 1 (no
+/// epsilon, as the reference). `None` when all points coincide (zero extent).
+pub fn normalise(points: &[[f32; 3]]) -> Option<Vec<[f32; 3]>> {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let scale = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max);
+    if scale.is_nan() || scale <= 0.0 {
+        return None;
+    }
+    let centre: [f32; 3] = std::array::from_fn(|a| (lo[a] + hi[a]) * 0.5);
+    Some(
+        points
+            .iter()
+            .map(|p| std::array::from_fn(|a| (p[a] - centre[a]) / scale))
+            .collect(),
+    )
+}
+
+/// The occupancy cell of a normalised point: `floor((p + 0.5)·grid)` clamped to `[0, grid)`.
+pub fn cell(p: [f32; 3], grid: i64) -> [i64; 3] {
+    p.map(|v| (((v + 0.5) * grid as f32).floor() as i64).clamp(0, grid - 1))
+}
+
+/// Occupancy grids `[B, 1, G, G, G]` (float 0/1) and zero-padded queries `[B, N_max, 3]` of a
+/// batch of normalised point sets.
+pub fn occupancy_and_queries(sets: &[&[[f32; 3]]], grid: i64) -> (Tensor, Tensor) {
+    let b = sets.len();
+    let g = grid as usize;
+    let n_max = sets.iter().map(|s| s.len()).max().unwrap_or(0);
+    let mut occ = vec![0f32; b * g * g * g];
+    let mut queries = vec![0f32; b * n_max * 3];
+    for (i, set) in sets.iter().enumerate() {
+        for (j, p) in set.iter().enumerate() {
+            let [x, y, z] = cell(*p, grid).map(|v| v as usize);
+            occ[((i * g + x) * g + y) * g + z] = 1.0;
+            queries[(i * n_max + j) * 3..(i * n_max + j) * 3 + 3].copy_from_slice(p);
+        }
+    }
+    (
+        Tensor::from_slice(&occ).view([b as i64, 1, grid, grid, grid]),
+        Tensor::from_slice(&queries).view([b as i64, n_max as i64, 3]),
+    )
+}
+
+/// Gate, shift and DBSCAN of one candidate given its normalised points and predicted field.
+pub fn verdict(
+    points: &[[f32; 3]],
+    field: &[[f32; 3]],
+    params: &VerifyParams,
+) -> Result<Verification> {
+    let n = points.len();
+    let strong = field
+        .iter()
+        .filter(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() > params.gate_norm)
+        .count();
+    if strong <= params.gate_min_points {
+        return Ok(Verification {
+            pass: false,
+            fraction: 0.0,
+            clusters: 0,
+            points: n,
+        });
+    }
+    let moved: Vec<[f32; 3]> = points
+        .iter()
+        .zip(field)
+        .map(|(p, c)| std::array::from_fn(|a| p[a] - c[a]))
+        .collect();
+    let result = dbscan_f32(&moved, params.eps, params.min_samples(n))?;
+    let largest = result.cluster_sizes().into_iter().max().unwrap_or(0);
+    Ok(Verification {
+        pass: result.num_clusters == 1,
+        fraction: largest as f32 / n as f32,
+        clusters: result.num_clusters,
+        points: n,
+    })
+}
+
+impl CenterField {
+    /// The predicted field at every point of each normalised point set, batched.
+    pub fn predict(&self, sets: &[&[[f32; 3]]]) -> Vec<Vec<[f32; 3]>> {
+        if sets.is_empty() {
+            return Vec::new();
+        }
+        let (occ, queries) = occupancy_and_queries(sets, self.config.grid);
+        let device = self.device();
+        let out = tch::no_grad(|| self.forward(&occ.to_device(device), &queries.to_device(device)))
+            .to_kind(Kind::Float)
+            .to_device(tch::Device::Cpu)
+            .contiguous();
+        let n_max = queries.size()[1] as usize;
+        let flat: Vec<f32> = Vec::try_from(&out.view([-1])).expect("field is a float tensor");
+        sets.iter()
+            .enumerate()
+            .map(|(i, set)| {
+                (0..set.len())
+                    .map(|j| {
+                        let o = (i * n_max + j) * 3;
+                        [flat[o], flat[o + 1], flat[o + 2]]
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Verifies candidates (metric point sets) with the default [`VerifyParams`].
+    pub fn verify_batch(&self, candidates: &[&[[f32; 3]]]) -> Result<Vec<Verification>> {
+        self.verify_batch_with(candidates, &VerifyParams::default())
+    }
+
+    /// Verifies candidates with explicit thresholds. Candidates are normalised, grouped by
+    /// size into forward batches of `params.batch_size`, and judged independently; the result
+    /// is in input order. Errors: a candidate without points or with a non-finite coordinate.
+    pub fn verify_batch_with(
+        &self,
+        candidates: &[&[[f32; 3]]],
+        params: &VerifyParams,
+    ) -> Result<Vec<Verification>> {
+        let mut normalised: Vec<Option<Vec<[f32; 3]>>> = Vec::with_capacity(candidates.len());
+        for (index, c) in candidates.iter().enumerate() {
+            if c.is_empty() {
+                return Err(CenterFieldError::Candidate {
+                    index,
+                    problem: "no points".into(),
+                });
+            }
+            if let Some(j) = c.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+                return Err(CenterFieldError::Candidate {
+                    index,
+                    problem: format!("point {j} has a non-finite coordinate {:?}", c[j]),
+                });
+            }
+            normalised.push(normalise(c));
+        }
+        let mut out = vec![None; candidates.len()];
+        let mut order: Vec<usize> = (0..candidates.len()).collect();
+        order.sort_by_key(|&i| candidates[i].len());
+        for (i, n) in normalised.iter().enumerate() {
+            if n.is_none() {
+                out[i] = Some(Verification {
+                    pass: false,
+                    fraction: 0.0,
+                    clusters: 0,
+                    points: candidates[i].len(),
+                });
+            }
+        }
+        let live: Vec<usize> = order
+            .into_iter()
+            .filter(|&i| normalised[i].is_some())
+            .collect();
+        for chunk in live.chunks(params.batch_size.max(1)) {
+            let sets: Vec<&[[f32; 3]]> = chunk
+                .iter()
+                .map(|&i| {
+                    normalised[i]
+                        .as_deref()
+                        .expect("live candidates are normalised")
+                })
+                .collect();
+            let fields = self.predict(&sets);
+            for ((&i, set), field) in chunk.iter().zip(&sets).zip(&fields) {
+                out[i] = Some(verdict(set, field, params)?);
+            }
+        }
+        Ok(out
+            .into_iter()
+            .map(|v| v.expect("every candidate judged"))
+            .collect())
+    }
+}

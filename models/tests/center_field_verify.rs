@@ -1,0 +1,184 @@
+//! The centre-field verification API: shapes, checkpoints, the gate/DBSCAN rule, batching.
+
+use foundobj_models::center_field::verify::{normalise, verdict};
+use foundobj_models::center_field::{
+    CenterField, CenterFieldConfig, CenterFieldError, VerifyParams,
+};
+use tch::{Device, Tensor};
+
+fn tiny() -> CenterFieldConfig {
+    CenterFieldConfig {
+        grid: 8,
+        channels: vec![4, 8],
+        width: 16,
+        heads: 2,
+        attention_blocks: 1,
+        ..CenterFieldConfig::small()
+    }
+}
+
+/// A blob of `n` points around `c` with radius `r` (deterministic).
+fn blob(c: [f32; 3], r: f32, n: usize) -> Vec<[f32; 3]> {
+    (0..n)
+        .map(|i| {
+            let t = i as f32 * 0.618_034;
+            let u = (i as f32 * 0.414_213_5).fract();
+            let v = (i as f32 * 0.732_050_8).fract();
+            [
+                c[0] + r * (t.fract() - 0.5),
+                c[1] + r * (u - 0.5),
+                c[2] + r * (v - 0.5),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn presets_validate_and_full_has_the_reference_latent() {
+    let full = CenterFieldConfig::full();
+    full.validate().unwrap();
+    assert_eq!(full.latent_side(), 8);
+    assert_eq!(full.latent_channels(), 512);
+    assert_eq!(full.fourier_dim(), 39);
+    CenterFieldConfig::small().validate().unwrap();
+    assert!(CenterFieldConfig::preset("huge").is_err());
+    let bad = CenterFieldConfig {
+        grid: 10,
+        ..CenterFieldConfig::small()
+    };
+    assert!(matches!(bad.validate(), Err(CenterFieldError::Config(_))));
+}
+
+#[test]
+fn forward_shapes_and_save_load_round_trip() {
+    let net = CenterField::new(tiny(), 3, Device::Cpu).unwrap();
+    let occ = Tensor::rand([2, 1, 8, 8, 8], (tch::Kind::Float, Device::Cpu)).round();
+    let q = Tensor::rand([2, 37, 3], (tch::Kind::Float, Device::Cpu)) - 0.5;
+    let latent = net.encode(&occ);
+    assert_eq!(latent.size(), vec![2, 8, 4, 4, 4]);
+    let out = tch::no_grad(|| net.forward(&occ, &q));
+    assert_eq!(out.size(), vec![2, 37, 3]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cf.safetensors");
+    net.save(&path).unwrap();
+    let back = CenterField::load(&path, Device::Cpu).unwrap();
+    assert_eq!(back.config(), net.config());
+    let again = tch::no_grad(|| back.forward(&occ, &q));
+    assert_eq!(f64::try_from((out - again).abs().max()).unwrap(), 0.0);
+    // A different seed gives different weights.
+    let other = CenterField::new(tiny(), 4, Device::Cpu).unwrap();
+    let diff = tch::no_grad(|| other.forward(&occ, &q) - back.forward(&occ, &q));
+    assert!(f64::try_from(diff.abs().max()).unwrap() > 0.0);
+}
+
+#[test]
+fn query_chunking_does_not_change_the_field() {
+    let net = CenterField::new(tiny(), 5, Device::Cpu).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cf.safetensors");
+    net.save(&path).unwrap();
+    let chunked = CenterField::load_with_config(
+        &path,
+        CenterFieldConfig {
+            query_chunk: 7,
+            ..tiny()
+        },
+        Device::Cpu,
+    )
+    .unwrap();
+    let occ = Tensor::rand([3, 1, 8, 8, 8], (tch::Kind::Float, Device::Cpu)).round();
+    let q = Tensor::rand([3, 50, 3], (tch::Kind::Float, Device::Cpu)) - 0.5;
+    let a = tch::no_grad(|| net.forward(&occ, &q));
+    let b = tch::no_grad(|| chunked.forward(&occ, &q));
+    assert!(f64::try_from((a - b).abs().max()).unwrap() < 1e-5);
+}
+
+#[test]
+fn normalise_centres_the_box_and_scales_the_longest_side_to_one() {
+    let pts = vec![[1.0, 2.0, 3.0], [3.0, 3.0, 3.5], [2.0, 2.5, 3.0]];
+    let n = normalise(&pts).unwrap();
+    assert_eq!(n[0], [-0.5, -0.25, -0.125]);
+    assert_eq!(n[1], [0.5, 0.25, 0.125]);
+    assert!(normalise(&[[1.0, 1.0, 1.0]; 4]).is_none());
+}
+
+#[test]
+fn verdict_follows_gate_and_exactly_one_cluster() {
+    let params = VerifyParams::default();
+    assert_eq!(params.min_samples(100), 50);
+    assert_eq!(params.min_samples(1000), 300);
+    // One object: every point's field points to the origin → one tight cluster.
+    let pts = blob([0.0; 3], 0.8, 400);
+    let to_centre: Vec<[f32; 3]> = pts.clone();
+    let v = verdict(&pts, &to_centre, &params).unwrap();
+    assert!(v.pass);
+    assert_eq!(v.clusters, 1);
+    assert!((v.fraction - 1.0).abs() < 1e-6);
+    assert_eq!(v.points, 400);
+    // Two objects: halves pointing to two centres 0.5 apart → two clusters → fail.
+    let mut two = blob([-0.25, 0.0, 0.0], 0.4, 400);
+    two.extend(blob([0.25, 0.0, 0.0], 0.4, 400));
+    let field: Vec<[f32; 3]> = two
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let cx = if i < 400 { -0.25 } else { 0.25 };
+            [p[0] - cx, p[1], p[2]]
+        })
+        .collect();
+    let v = verdict(&two, &field, &params).unwrap();
+    assert!(!v.pass);
+    assert_eq!(v.clusters, 2);
+    assert!((v.fraction - 0.5).abs() < 1e-6);
+    // Gate: a field of (almost) zero everywhere fails before DBSCAN.
+    let zero = vec![[0.01, 0.0, 0.0]; 400];
+    let v = verdict(&pts, &zero, &params).unwrap();
+    assert_eq!((v.pass, v.clusters, v.fraction), (false, 0, 0.0));
+    // Exactly 50 strong points do not open the gate, 51 do.
+    let mut field: Vec<[f32; 3]> = vec![[0.0; 3]; 400];
+    for c in field.iter_mut().take(50) {
+        *c = [0.2, 0.0, 0.0];
+    }
+    assert_eq!(verdict(&pts, &field, &params).unwrap().clusters, 0);
+    field[50] = [0.2, 0.0, 0.0];
+    assert!(verdict(&pts, &field, &params).is_ok());
+}
+
+#[test]
+fn verify_batch_is_ordered_batched_and_rejects_bad_candidates() {
+    let net = CenterField::new(tiny(), 7, Device::Cpu).unwrap();
+    let a = blob([1.0, 2.0, 0.5], 0.9, 300);
+    let b = blob([0.0, 0.0, 0.0], 0.5, 120);
+    let c = blob([5.0, 1.0, 1.0], 1.5, 700);
+    let batch = net.verify_batch(&[&a, &b, &c]).unwrap();
+    assert_eq!(
+        batch.iter().map(|v| v.points).collect::<Vec<_>>(),
+        vec![300, 120, 700]
+    );
+    for (cand, v) in [&a, &b, &c].iter().zip(&batch) {
+        let single = net.verify_batch(&[cand.as_slice()]).unwrap();
+        assert_eq!(single[0].pass, v.pass);
+        assert_eq!(single[0].clusters, v.clusters);
+        assert!((single[0].fraction - v.fraction).abs() < 1e-6);
+    }
+    let params = VerifyParams {
+        batch_size: 2,
+        ..VerifyParams::default()
+    };
+    let small_batches = net.verify_batch_with(&[&a, &b, &c], &params).unwrap();
+    assert_eq!(small_batches.len(), 3);
+    let empty: Vec<[f32; 3]> = Vec::new();
+    match net.verify_batch(&[&a, &empty]) {
+        Err(CenterFieldError::Candidate { index: 1, .. }) => {}
+        other => panic!("expected candidate 1 to be rejected, got {other:?}"),
+    }
+    let mut nan = a.clone();
+    nan[3][1] = f32::NAN;
+    assert!(matches!(
+        net.verify_batch(&[&nan]),
+        Err(CenterFieldError::Candidate { index: 0, .. })
+    ));
+    let degenerate = vec![[1.0, 1.0, 1.0]; 80];
+    let v = net.verify_batch(&[&degenerate]).unwrap();
+    assert!(!v[0].pass);
+}
