@@ -30,6 +30,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// DBSCAN (scikit-learn semantics) of a point file, for inspection.
     Dbscan(commands::dbscan::Args),
+    /// Train the centre-field network on `synth objects` samples.
+    TrainCenterField(Box<commands::train_center_field::Args>),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +50,6 @@ fn main() -> anyhow::Result<()> {
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
+        Command::TrainCenterField(args) => commands::train_center_field::run(*args),
     }
 }

@@ -65,9 +65,9 @@ fn forward_shapes_and_save_load_round_trip() {
     assert_eq!(back.config(), net.config());
     let again = tch::no_grad(|| back.forward(&occ, &q));
     assert_eq!(f64::try_from((out - again).abs().max()).unwrap(), 0.0);
-    // A different seed gives different weights.
+    // A different seed gives different weights (the zero-initialised head hides them in c).
     let other = CenterField::new(tiny(), 4, Device::Cpu).unwrap();
-    let diff = tch::no_grad(|| other.forward(&occ, &q) - back.forward(&occ, &q));
+    let diff = tch::no_grad(|| other.encode(&occ) - back.encode(&occ));
     assert!(f64::try_from(diff.abs().max()).unwrap() > 0.0);
 }
 

@@ -7,3 +7,4 @@ pub mod inspect;
 pub mod prepare;
 pub mod superpoints;
 pub mod synth;
+pub mod train_center_field;

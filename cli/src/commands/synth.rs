@@ -4,10 +4,16 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Subcommand;
+use foundobj_core::Mesh;
 use foundobj_core::import::synthetic::{SynthDatasetParams, write_synthetic_dataset};
+use foundobj_core::ply::read_ply;
 use foundobj_core::prepare::PrepareConfig;
+use foundobj_core::synth::objects::{
+    ObjectDataParams, SampleKind, generate_object_samples, write_sample,
+};
 use foundobj_core::synth::{FeatureParams, RoomParams};
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 
 /// What to synthesise.
 #[derive(Subcommand, Debug)]
@@ -16,6 +22,33 @@ pub enum Command {
     /// objects, flat objects against walls) as a complete prepared dataset with ScanNet-format
     /// ground truth in gt/ and simulated DINOv2-like superpoint features.
     Scenes(ScenesArgs),
+    /// Centre-field training samples (REFERENCE §3.5): scans of procedural furniture (and of
+    /// any meshes given) on a floor, before a wall, among clutter, cut into the five sample
+    /// kinds `object`, `box`, `fragment`, `crop`, `multi` (`DIR/<scene>/<kind>.ply` + `.json`).
+    Objects(ObjectsArgs),
+}
+
+/// Arguments of `foundobj synth objects`.
+#[derive(clap::Args, Debug)]
+pub struct ObjectsArgs {
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of object scenes (each gives up to five samples).
+    #[arg(long, default_value_t = 100)]
+    pub samples: usize,
+    /// Seed: the same seed gives the same samples.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Folder of extra triangle meshes (`*.ply`, z up) used as main objects.
+    #[arg(long)]
+    pub meshes: Option<PathBuf>,
+    /// Probability that a scene's main object is one of --meshes.
+    #[arg(long, default_value_t = 0.3)]
+    pub mesh_probability: f64,
+    /// Write into a folder that already holds samples.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `foundobj synth scenes`.
@@ -51,6 +84,7 @@ pub struct ScenesArgs {
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Scenes(args) => scenes(args),
+        Command::Objects(args) => objects(args),
     }
 }
 
@@ -93,6 +127,103 @@ fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
     eprintln!(
         "wrote {} scenes to {} in {:.1} s",
         dataset.scene_names().len(),
+        args.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn load_meshes(dir: &std::path::Path) -> anyhow::Result<Vec<(String, Mesh)>> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading meshes folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("ply")))
+        .collect();
+    paths.sort();
+    let mut out = Vec::new();
+    for p in paths {
+        let mesh = read_ply(&p).with_context(|| format!("reading mesh {}", p.display()))?;
+        anyhow::ensure!(
+            mesh.has_faces(),
+            "{} has no faces: meshes must be triangle meshes",
+            p.display()
+        );
+        let name = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        out.push((name, mesh));
+    }
+    anyhow::ensure!(!out.is_empty(), "no *.ply meshes in {}", dir.display());
+    Ok(out)
+}
+
+fn objects(args: ObjectsArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.samples > 0, "--samples must be at least 1");
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.mesh_probability),
+        "--mesh-probability {} is not in [0, 1]",
+        args.mesh_probability
+    );
+    let manifest = args.out.join("objects.json");
+    anyhow::ensure!(
+        args.force || !manifest.exists(),
+        "{} already holds samples (pass --force to overwrite)",
+        args.out.display()
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let meshes = match &args.meshes {
+        Some(dir) => load_meshes(dir)?,
+        None => Vec::new(),
+    };
+    let params = ObjectDataParams {
+        mesh_probability: args.mesh_probability,
+        ..ObjectDataParams::default()
+    };
+    let bar = ProgressBar::new(args.samples as u64).with_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes {elapsed} eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("synth objects");
+    let start = std::time::Instant::now();
+    let counts: Vec<Vec<SampleKind>> = (0..args.samples)
+        .into_par_iter()
+        .map(|i| {
+            let seed = args.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i as u64).wrapping_add(1);
+            let samples = generate_object_samples(seed, &params, &meshes);
+            let dir = args.out.join(format!("{i:06}"));
+            for s in &samples {
+                write_sample(&dir, s).with_context(|| format!("writing {}", dir.display()))?;
+            }
+            bar.inc(1);
+            Ok(samples.iter().map(|s| s.kind).collect())
+        })
+        .collect::<anyhow::Result<_>>()?;
+    bar.finish_and_clear();
+    let per_kind: std::collections::BTreeMap<&str, usize> = SampleKind::ALL
+        .iter()
+        .map(|k| {
+            (
+                k.name(),
+                counts.iter().flatten().filter(|x| *x == k).count(),
+            )
+        })
+        .collect();
+    let info = serde_json::json!({
+        "scenes": args.samples,
+        "seed": args.seed,
+        "meshes": meshes.iter().map(|m| m.0.clone()).collect::<Vec<_>>(),
+        "samples_per_kind": per_kind,
+        "params": params,
+    });
+    std::fs::write(&manifest, serde_json::to_string_pretty(&info)?)
+        .with_context(|| format!("writing {}", manifest.display()))?;
+    eprintln!(
+        "wrote {} samples of {} scenes to {} in {:.1} s: {per_kind:?}",
+        per_kind.values().sum::<usize>(),
+        args.samples,
         args.out.display(),
         start.elapsed().as_secs_f64()
     );

@@ -19,6 +19,7 @@
 mod features;
 mod furniture;
 mod geometry;
+pub mod objects;
 mod room;
 
 use crate::{Error, Features, Mesh, Result};

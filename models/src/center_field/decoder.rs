@@ -167,7 +167,17 @@ impl Decoder {
             k_norm: HeadRmsNorm::new(&cross / "k_norm", h, w / h),
             to_out: linear(&cross / "to_out", w, w),
             head_norm: nn::layer_norm(p / "head_norm", vec![w], Default::default()),
-            head: linear(p / "head", w, 3),
+            // Zero-initialised: a fresh network predicts c = 0, the background answer.
+            head: nn::linear(
+                p / "head",
+                w,
+                3,
+                nn::LinearConfig {
+                    ws_init: nn::Init::Const(0.0),
+                    bs_init: Some(nn::Init::Const(0.0)),
+                    bias: true,
+                },
+            ),
             width: w,
             heads: h,
             side: config.latent_side(),

@@ -7,10 +7,12 @@
 //! files written by [`CenterField::save`] carry the [`CenterFieldConfig`] as JSON in the
 //! safetensors metadata under `center_field_config`.
 
+pub mod augment;
 pub mod config;
 pub mod decoder;
 pub mod encoder;
 pub mod error;
+pub mod train;
 pub mod verify;
 
 use std::collections::HashMap;

@@ -1,0 +1,213 @@
+//! `foundobj train-center-field`: trains the centre field on `foundobj synth objects` samples.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use foundobj_core::synth::objects::{list_samples, read_sample};
+use foundobj_models::center_field::train::{TrainParams, TrainSample, Trainer};
+use foundobj_models::center_field::{CenterField, CenterFieldConfig};
+use foundobj_models::device::DeviceSpec;
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Arguments of `foundobj train-center-field`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Sample folder written by `foundobj synth objects`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Network preset: `small` (CPU) or `full` (the reference sizes).
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// Total optimiser steps (a resumed run continues up to this count).
+    #[arg(long)]
+    pub steps: u64,
+    /// Checkpoint to write (safetensors); the optimiser state goes beside it
+    /// (`.opt.safetensors`), the metrics to `--metrics` and a summary to `<out>.json`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue the run saved at --out (weights, optimiser moments, step count).
+    #[arg(long)]
+    pub resume: bool,
+    /// Samples per step.
+    #[arg(long, default_value_t = 16)]
+    pub batch_size: usize,
+    /// Query points per sample per step.
+    #[arg(long, default_value_t = 2048)]
+    pub max_points: usize,
+    /// AdamW learning rate.
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// Probability of elastic distortion per sample.
+    #[arg(long, default_value_t = 0.8)]
+    pub elastic_probability: f64,
+    /// Seed of the initial weights and of the sample draws (step s draws from seed ⊕ s).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write a checkpoint every this many steps.
+    #[arg(long, default_value_t = 500)]
+    pub checkpoint_every: u64,
+    /// Metrics CSV (default: `<out>.metrics.csv`).
+    #[arg(long)]
+    pub metrics: Option<PathBuf>,
+    /// Intra-op threads of libtorch.
+    #[arg(long, default_value_t = 1)]
+    pub threads: i32,
+    /// Device: cpu, cuda, cuda:N or auto.
+    #[arg(long, default_value = "cpu")]
+    pub device: DeviceSpec,
+}
+
+fn save(
+    tr: &Trainer,
+    out: &Path,
+    args: &Args,
+    elapsed: f64,
+    last: Option<f64>,
+) -> anyhow::Result<()> {
+    tr.save(out)
+        .with_context(|| format!("writing checkpoint {}", out.display()))?;
+    let summary = serde_json::json!({
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "seed": args.seed,
+        "step": tr.step,
+        "data": args.data,
+        "config": tr.net.config(),
+        "train": tr.params,
+        "elapsed_s": elapsed,
+        "last_loss": last,
+    });
+    let path = out.with_extension("json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs `foundobj train-center-field`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.batch_size > 0, "--batch-size must be at least 1");
+    anyhow::ensure!(args.max_points > 0, "--max-points must be at least 1");
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.elastic_probability),
+        "--elastic-probability {} is not in [0, 1]",
+        args.elastic_probability
+    );
+    anyhow::ensure!(args.threads > 0, "--threads must be at least 1");
+    tch::set_num_threads(args.threads);
+    let device = args.device.resolve()?;
+    let files = list_samples(&args.data)
+        .with_context(|| format!("listing samples in {}", args.data.display()))?;
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no samples under {} (run `foundobj synth objects`)",
+        args.data.display()
+    );
+    // One random sample file per scene folder per draw (REFERENCE §3.5).
+    let mut scenes: Vec<Vec<PathBuf>> = Vec::new();
+    for f in files {
+        match scenes.last_mut() {
+            Some(last) if last[0].parent() == f.parent() => last.push(f),
+            _ => scenes.push(vec![f]),
+        }
+    }
+    let params = TrainParams {
+        lr: args.lr,
+        batch_size: args.batch_size,
+        max_points: args.max_points,
+        augment: foundobj_models::center_field::augment::AugmentParams {
+            elastic_probability: args.elastic_probability,
+            ..Default::default()
+        },
+        ..TrainParams::default()
+    };
+    let mut tr = if args.resume {
+        Trainer::resume(&args.out, params, device)
+            .with_context(|| format!("resuming from {}", args.out.display()))?
+    } else {
+        let config = CenterFieldConfig::preset(&args.config)?;
+        Trainer::new(CenterField::new(config, args.seed, device)?, params)
+    };
+    let metrics = args
+        .metrics
+        .clone()
+        .unwrap_or_else(|| args.out.with_extension("metrics.csv"));
+    let fresh = !args.resume || !metrics.exists();
+    let mut csv = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&metrics)
+        .with_context(|| format!("opening {}", metrics.display()))?;
+    if fresh {
+        writeln!(csv, "step,loss,fg,bg,grad_norm,elapsed_s")?;
+    }
+    eprintln!(
+        "training {} samples in {} scenes, {} parameters, from step {}",
+        scenes.iter().map(Vec::len).sum::<usize>(),
+        scenes.len(),
+        tr.net
+            .var_store()
+            .variables()
+            .values()
+            .map(|t| t.numel())
+            .sum::<usize>(),
+        tr.step
+    );
+    let bar = ProgressBar::new(args.steps).with_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed} eta {eta} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("train-center-field");
+    bar.set_position(tr.step);
+    let start = std::time::Instant::now();
+    let mut last = None;
+    while tr.step < args.steps {
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            args.seed ^ (tr.step + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        );
+        let mut batch = Vec::with_capacity(args.batch_size);
+        for _ in 0..args.batch_size {
+            let scene = &scenes[rng.random_range(0..scenes.len())];
+            let file = &scene[rng.random_range(0..scene.len())];
+            let s = read_sample(file).with_context(|| format!("reading {}", file.display()))?;
+            batch.push(TrainSample {
+                points: s.points,
+                labels: s.labels,
+                centres: s.centres,
+            });
+        }
+        let m = tr.train_step(&batch, &mut rng);
+        anyhow::ensure!(
+            m.loss.is_finite(),
+            "loss became {} at step {}",
+            m.loss,
+            tr.step
+        );
+        last = Some(m.loss);
+        let elapsed = start.elapsed().as_secs_f64();
+        writeln!(
+            csv,
+            "{},{:.6},{:.6},{:.6},{:.6},{:.1}",
+            tr.step, m.loss, m.fg, m.bg, m.grad_norm, elapsed
+        )?;
+        bar.set_position(tr.step);
+        bar.set_message(format!(
+            "loss {:.4} (fg {:.4}, bg {:.4})",
+            m.loss, m.fg, m.bg
+        ));
+        if tr.step % args.checkpoint_every == 0 {
+            csv.flush()?;
+            save(&tr, &args.out, &args, elapsed, last)?;
+        }
+    }
+    bar.finish_and_clear();
+    save(&tr, &args.out, &args, start.elapsed().as_secs_f64(), last)?;
+    eprintln!(
+        "wrote {} at step {} (last loss {:?})",
+        args.out.display(),
+        tr.step,
+        last
+    );
+    Ok(())
+}

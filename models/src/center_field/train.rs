@@ -1,0 +1,316 @@
+//! Training of the centre field (REFERENCE §3.5, CFT): batches of augmented samples, the
+//! per-point Euclidean loss averaged over foreground and over background, AdamW with
+//! gradient-norm clipping. The optimiser is written out here (not `tch::nn::AdamW`) so that
+//! its moments can be checkpointed and a resumed run continues exactly.
+
+use std::path::Path;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::{Device, Kind, Tensor};
+
+use super::augment::{AugmentParams, augment};
+use super::verify::cell;
+use super::{CenterField, CenterFieldError, Result};
+
+/// Optimisation settings; defaults are the reference's except the batch size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainParams {
+    /// AdamW learning rate (1e-4).
+    pub lr: f64,
+    /// AdamW weight decay (0).
+    pub weight_decay: f64,
+    /// AdamW β₁ (0.9).
+    pub beta1: f64,
+    /// AdamW β₂ (0.999).
+    pub beta2: f64,
+    /// AdamW ε (1e-8).
+    pub eps: f64,
+    /// Gradient-norm clip (1.0).
+    pub clip_norm: f64,
+    /// Samples per step (40 in the reference; smaller on CPUs).
+    pub batch_size: usize,
+    /// Query points per sample per step (a random subset; the occupancy uses all points).
+    pub max_points: usize,
+    /// Augmentation.
+    pub augment: AugmentParams,
+}
+
+impl Default for TrainParams {
+    fn default() -> Self {
+        TrainParams {
+            lr: 1e-4,
+            weight_decay: 0.0,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            clip_norm: 1.0,
+            batch_size: 40,
+            max_points: 2048,
+            augment: AugmentParams::default(),
+        }
+    }
+}
+
+/// One training sample: metric points, per-point object (`k + 1` → `centres[k]`, 0 = background).
+#[derive(Debug, Clone)]
+pub struct TrainSample {
+    /// Points.
+    pub points: Vec<[f32; 3]>,
+    /// Object of every point.
+    pub labels: Vec<u32>,
+    /// Object centres.
+    pub centres: Vec<[f32; 3]>,
+}
+
+/// Losses of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepMetrics {
+    /// Mean foreground + mean background error.
+    pub loss: f64,
+    /// Mean Euclidean error over foreground points.
+    pub fg: f64,
+    /// Mean Euclidean error over background points.
+    pub bg: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// A batch ready for the network.
+#[derive(Debug)]
+pub struct Batch {
+    /// `[B, 1, G, G, G]`.
+    pub occupancy: Tensor,
+    /// `[B, N, 3]` (zero-padded).
+    pub queries: Tensor,
+    /// `[B, N, 3]`.
+    pub targets: Tensor,
+    /// `[B, N]`: 1 foreground, 0 otherwise.
+    pub fg: Tensor,
+    /// `[B, N]`: 1 background, 0 otherwise (padding is neither).
+    pub bg: Tensor,
+}
+
+/// Augments `samples` and builds the batch on `device`.
+pub fn make_batch(
+    samples: &[TrainSample],
+    grid: i64,
+    params: &TrainParams,
+    rng: &mut ChaCha8Rng,
+    device: Device,
+) -> Batch {
+    let g = grid as usize;
+    let b = samples.len();
+    let mut per = Vec::with_capacity(b);
+    for s in samples {
+        let (pts, tgt) = augment(&s.points, &s.labels, &s.centres, &params.augment, rng);
+        let mut occ = vec![0f32; g * g * g];
+        for p in &pts {
+            let [x, y, z] = cell(*p, grid).map(|v| v as usize);
+            occ[(x * g + y) * g + z] = 1.0;
+        }
+        let n = pts.len();
+        let mut pick: Vec<usize> = (0..n).collect();
+        if n > params.max_points {
+            for i in 0..params.max_points {
+                let j = rng.random_range(i..n);
+                pick.swap(i, j);
+            }
+            pick.truncate(params.max_points);
+        }
+        per.push((occ, pts, tgt, pick, s));
+    }
+    let n_max = per.iter().map(|p| p.3.len()).max().unwrap_or(0);
+    let mut occ_all = Vec::with_capacity(b * g * g * g);
+    let mut q = vec![0f32; b * n_max * 3];
+    let mut t = vec![0f32; b * n_max * 3];
+    let mut fg = vec![0f32; b * n_max];
+    let mut bg = vec![0f32; b * n_max];
+    for (i, (occ, pts, tgt, pick, s)) in per.iter().enumerate() {
+        occ_all.extend_from_slice(occ);
+        for (j, &k) in pick.iter().enumerate() {
+            let o = i * n_max + j;
+            q[o * 3..o * 3 + 3].copy_from_slice(&pts[k]);
+            t[o * 3..o * 3 + 3].copy_from_slice(&tgt[k]);
+            if s.labels[k] > 0 {
+                fg[o] = 1.0;
+            } else {
+                bg[o] = 1.0;
+            }
+        }
+    }
+    let (bi, ni) = (b as i64, n_max as i64);
+    Batch {
+        occupancy: Tensor::from_slice(&occ_all)
+            .view([bi, 1, grid, grid, grid])
+            .to_device(device),
+        queries: Tensor::from_slice(&q).view([bi, ni, 3]).to_device(device),
+        targets: Tensor::from_slice(&t).view([bi, ni, 3]).to_device(device),
+        fg: Tensor::from_slice(&fg).view([bi, ni]).to_device(device),
+        bg: Tensor::from_slice(&bg).view([bi, ni]).to_device(device),
+    }
+}
+
+/// `(loss, fg, bg)`: mean Euclidean error over foreground + over background points.
+pub fn field_loss(pred: &Tensor, batch: &Batch) -> (Tensor, Tensor, Tensor) {
+    let err = (pred - &batch.targets)
+        .square()
+        .sum_dim_intlist([-1i64].as_slice(), false, Kind::Float)
+        .clamp_min(1e-12)
+        .sqrt();
+    let mean = |m: &Tensor| (&err * m).sum(Kind::Float) / m.sum(Kind::Float).clamp_min(1.0);
+    let fg = mean(&batch.fg);
+    let bg = mean(&batch.bg);
+    (&fg + &bg, fg, bg)
+}
+
+/// The network with its AdamW state.
+#[derive(Debug)]
+pub struct Trainer {
+    /// The network being trained.
+    pub net: CenterField,
+    /// Settings.
+    pub params: TrainParams,
+    names: Vec<String>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Optimiser steps taken.
+    pub step: u64,
+}
+
+impl Trainer {
+    /// A fresh optimiser for `net`.
+    pub fn new(net: CenterField, params: TrainParams) -> Self {
+        let vars = net.var_store().variables();
+        let mut names: Vec<String> = vars.keys().cloned().collect();
+        names.sort();
+        let m = names.iter().map(|n| vars[n].zeros_like()).collect();
+        let v = names.iter().map(|n| vars[n].zeros_like()).collect();
+        Trainer {
+            net,
+            params,
+            names,
+            m,
+            v,
+            step: 0,
+        }
+    }
+
+    /// One optimiser step on `samples`.
+    pub fn train_step(&mut self, samples: &[TrainSample], rng: &mut ChaCha8Rng) -> StepMetrics {
+        let batch = make_batch(
+            samples,
+            self.net.config().grid,
+            &self.params,
+            rng,
+            self.net.device(),
+        );
+        let vars = self.net.var_store().variables();
+        let params: Vec<&Tensor> = self.names.iter().map(|n| &vars[n]).collect();
+        for p in &params {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        let pred = self.net.forward(&batch.occupancy, &batch.queries);
+        let (loss, fg, bg) = field_loss(&pred, &batch);
+        loss.backward();
+        let grads: Vec<Tensor> = params
+            .iter()
+            .map(|p| {
+                let g = p.grad();
+                if g.defined() { g } else { p.zeros_like() }
+            })
+            .collect();
+        let norm = tch::no_grad(|| {
+            grads
+                .iter()
+                .map(|g| g.square().sum(Kind::Float))
+                .fold(
+                    Tensor::zeros([], (Kind::Float, self.net.device())),
+                    |a, b| a + b,
+                )
+                .sqrt()
+        });
+        let grad_norm = f64::try_from(&norm).unwrap_or(f64::NAN);
+        let clip = if grad_norm > self.params.clip_norm {
+            self.params.clip_norm / (grad_norm + 1e-6)
+        } else {
+            1.0
+        };
+        self.step += 1;
+        let t = self.step as i32;
+        let (b1, b2) = (self.params.beta1, self.params.beta2);
+        let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+        let lr = self.params.lr;
+        tch::no_grad(|| {
+            for (i, p) in params.iter().enumerate() {
+                let g = &grads[i] * clip;
+                let m = &mut self.m[i];
+                let v = &mut self.v[i];
+                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
+                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
+                let update = (&*m / c1) / ((&*v / c2).sqrt() + self.params.eps);
+                let mut p = p.shallow_clone();
+                if self.params.weight_decay > 0.0 {
+                    let _ = p.g_mul_scalar_(1.0 - lr * self.params.weight_decay);
+                }
+                let _ = p.g_sub_(&(update * lr));
+            }
+        });
+        let f = |t: &Tensor| f64::try_from(t).unwrap_or(f64::NAN);
+        StepMetrics {
+            loss: f(&loss),
+            fg: f(&fg),
+            bg: f(&bg),
+            grad_norm,
+        }
+    }
+
+    /// Writes the network to `path` and the optimiser state to `path` with extension
+    /// `opt.safetensors` (moments and the step count).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        self.net.save(path)?;
+        let mut named: Vec<(String, Tensor)> = Vec::new();
+        for (i, n) in self.names.iter().enumerate() {
+            named.push((format!("m.{n}"), self.m[i].shallow_clone()));
+            named.push((format!("v.{n}"), self.v[i].shallow_clone()));
+        }
+        named.push(("step".into(), Tensor::from_slice(&[self.step as i64])));
+        Tensor::write_safetensors(&named, optimiser_path(path)).map_err(CenterFieldError::Torch)
+    }
+
+    /// Restores a run saved by [`Trainer::save`].
+    pub fn resume(path: &Path, params: TrainParams, device: Device) -> Result<Self> {
+        let net = CenterField::load(path, device)?;
+        let mut tr = Trainer::new(net, params);
+        let opt = optimiser_path(path);
+        let state: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&opt)
+            .map_err(|e| CenterFieldError::Checkpoint {
+                path: opt.clone(),
+                message: e.to_string(),
+            })?
+            .into_iter()
+            .collect();
+        let get = |k: &str| {
+            state.get(k).ok_or_else(|| CenterFieldError::Checkpoint {
+                path: opt.clone(),
+                message: format!("optimiser tensor {k} missing"),
+            })
+        };
+        for (i, n) in tr.names.clone().iter().enumerate() {
+            tr.m[i] = get(&format!("m.{n}"))?.to_device(device);
+            tr.v[i] = get(&format!("v.{n}"))?.to_device(device);
+        }
+        tr.step = get("step")?.int64_value(&[0]) as u64;
+        Ok(tr)
+    }
+}
+
+/// Where [`Trainer::save`] puts the optimiser state for a checkpoint at `path`.
+pub fn optimiser_path(path: &Path) -> std::path::PathBuf {
+    path.with_extension("opt.safetensors")
+}
