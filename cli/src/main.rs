@@ -30,6 +30,10 @@ enum Command {
     Eval(commands::eval::Args),
     /// DBSCAN (scikit-learn semantics) of a point file, for inspection.
     Dbscan(commands::dbscan::Args),
+    /// Geometric verification with the centre field: `verify` PLY candidates, `eval` pass
+    /// rates per sample kind.
+    #[command(subcommand)]
+    CenterField(commands::center_field::Command),
     /// Train the centre-field network on `synth objects` samples.
     TrainCenterField(Box<commands::train_center_field::Args>),
 }
@@ -50,6 +54,7 @@ fn main() -> anyhow::Result<()> {
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
+        Command::CenterField(command) => commands::center_field::run(command),
         Command::TrainCenterField(args) => commands::train_center_field::run(*args),
     }
 }

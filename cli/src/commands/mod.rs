@@ -1,6 +1,7 @@
 //! One module per subcommand; each has `Args` (clap) and `run`.
 
 pub mod baseline;
+pub mod center_field;
 pub mod dbscan;
 pub mod eval;
 pub mod inspect;

@@ -28,6 +28,12 @@ pub use verify::{Verification, VerifyParams};
 use decoder::Decoder;
 use encoder::Encoder;
 
+/// The checkpoint shipped with the project (`assets/center_field/small.safetensors`), trained
+/// by `foundobj train-center-field`; the reward server loads it by default.
+pub fn default_checkpoint() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/center_field/small.safetensors")
+}
+
 /// Metadata key holding the configuration in checkpoints written by [`CenterField::save`].
 pub const CONFIG_METADATA_KEY: &str = "center_field_config";
 

@@ -273,7 +273,8 @@ pub fn read_sample(ply: &Path) -> Result<ObjectSample> {
     })
 }
 
-/// Every sample PLY under `root` (`root/<scene>/<kind>.ply`), sorted.
+/// Every sample PLY under `root` (`root/<scene>/<kind>.ply` with its `.json`), sorted; a PLY
+/// without its labels (an interrupted write) is not a sample.
 pub fn list_samples(root: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(root).map_err(|e| Error::io(root, e))?;
@@ -284,7 +285,7 @@ pub fn list_samples(root: &Path) -> Result<Vec<PathBuf>> {
         }
         for kind in SampleKind::ALL {
             let p = dir.join(format!("{}.ply", kind.name()));
-            if p.is_file() {
+            if p.is_file() && p.with_extension("json").is_file() {
                 out.push(p);
             }
         }

@@ -1,0 +1,235 @@
+//! `foundobj center-field verify|eval`: runs the geometric verification on PLY candidates, or
+//! measures its pass rate per sample kind on `foundobj synth objects` samples.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Subcommand;
+use foundobj_core::ply::read_ply;
+use foundobj_core::synth::objects::{SampleKind, list_samples, read_sample};
+use foundobj_models::center_field::{CenterField, VerifyParams, default_checkpoint};
+use foundobj_models::device::DeviceSpec;
+
+/// What to do with the centre field.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Verify every PLY point set in a folder (one candidate per file).
+    Verify(VerifyArgs),
+    /// Pass rate per sample kind on held-out `synth objects` samples.
+    Eval(EvalArgs),
+}
+
+/// Options shared by both subcommands.
+#[derive(clap::Args, Debug)]
+pub struct Common {
+    /// Checkpoint (safetensors written by `train-center-field`); default: the shipped one.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Candidates per forward pass.
+    #[arg(long, default_value_t = 16)]
+    pub batch_size: usize,
+    /// Intra-op threads of libtorch.
+    #[arg(long, default_value_t = 1)]
+    pub threads: i32,
+    /// Device: cpu, cuda, cuda:N or auto.
+    #[arg(long, default_value = "cpu")]
+    pub device: DeviceSpec,
+}
+
+/// Arguments of `foundobj center-field verify`.
+#[derive(clap::Args, Debug)]
+pub struct VerifyArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Folder of PLY files, one candidate's points each.
+    #[arg(long)]
+    pub ply_dir: PathBuf,
+    /// Print a JSON array `[{"file", "pass", "fraction", "clusters", "points"}]`.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `foundobj center-field eval`.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Sample folder written by `foundobj synth objects`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Print the table as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `foundobj center-field …`.
+pub fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Verify(args) => verify(args),
+        Command::Eval(args) => eval(args),
+    }
+}
+
+fn load(common: &Common) -> anyhow::Result<(CenterField, VerifyParams)> {
+    anyhow::ensure!(common.threads > 0, "--threads must be at least 1");
+    anyhow::ensure!(common.batch_size > 0, "--batch-size must be at least 1");
+    tch::set_num_threads(common.threads);
+    let path = common.checkpoint.clone().unwrap_or_else(default_checkpoint);
+    let net = CenterField::load(&path, common.device.resolve()?)
+        .with_context(|| format!("loading centre field {}", path.display()))?;
+    let params = VerifyParams {
+        batch_size: common.batch_size,
+        ..VerifyParams::default()
+    };
+    Ok((net, params))
+}
+
+fn verify(args: VerifyArgs) -> anyhow::Result<()> {
+    let (net, params) = load(&args.common)?;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&args.ply_dir)
+        .with_context(|| format!("reading {}", args.ply_dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("ply")))
+        .collect();
+    files.sort();
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no *.ply files in {}",
+        args.ply_dir.display()
+    );
+    let clouds = files
+        .iter()
+        .map(|f| {
+            read_ply(f)
+                .map(|m| m.vertices)
+                .with_context(|| format!("reading {}", f.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let refs: Vec<&[[f32; 3]]> = clouds.iter().map(Vec::as_slice).collect();
+    let results = net.verify_batch_with(&refs, &params).map_err(|e| match e {
+        foundobj_models::center_field::CenterFieldError::Candidate { index, problem } => {
+            anyhow::anyhow!("{}: {problem}", files[index].display())
+        }
+        other => other.into(),
+    })?;
+    if args.json {
+        let rows: Vec<serde_json::Value> = files
+            .iter()
+            .zip(&results)
+            .map(|(f, v)| {
+                serde_json::json!({
+                    "file": file_name(f),
+                    "pass": v.pass,
+                    "fraction": v.fraction,
+                    "clusters": v.clusters,
+                    "points": v.points,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        println!(
+            "{:<40} {:>5} {:>8} {:>8} {:>7}",
+            "file", "pass", "fraction", "clusters", "points"
+        );
+        for (f, v) in files.iter().zip(&results) {
+            println!(
+                "{:<40} {:>5} {:>8.3} {:>8} {:>7}",
+                file_name(f),
+                v.pass,
+                v.fraction,
+                v.clusters,
+                v.points
+            );
+        }
+    }
+    Ok(())
+}
+
+fn file_name(f: &Path) -> String {
+    f.file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Counts of one sample kind.
+#[derive(Default, serde::Serialize)]
+struct KindRow {
+    samples: usize,
+    passed: usize,
+    correct: usize,
+}
+
+fn eval(args: EvalArgs) -> anyhow::Result<()> {
+    let (net, params) = load(&args.common)?;
+    let files =
+        list_samples(&args.data).with_context(|| format!("listing {}", args.data.display()))?;
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no samples under {}",
+        args.data.display()
+    );
+    let mut rows: BTreeMap<SampleKind, KindRow> = BTreeMap::new();
+    let start = std::time::Instant::now();
+    for chunk in files.chunks(64) {
+        let samples = chunk
+            .iter()
+            .map(|f| read_sample(f).with_context(|| format!("reading {}", f.display())))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let refs: Vec<&[[f32; 3]]> = samples.iter().map(|s| s.points.as_slice()).collect();
+        let results = net.verify_batch_with(&refs, &params)?;
+        for (s, v) in samples.iter().zip(results) {
+            let row = rows.entry(s.kind).or_default();
+            row.samples += 1;
+            row.passed += usize::from(v.pass);
+            row.correct += usize::from(v.pass == s.kind.expected_pass());
+        }
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    if args.json {
+        let table: BTreeMap<&str, serde_json::Value> = rows
+            .iter()
+            .map(|(k, r)| {
+                (
+                    k.name(),
+                    serde_json::json!({
+                        "samples": r.samples,
+                        "expected": if k.expected_pass() { "pass" } else { "fail" },
+                        "pass_rate": r.passed as f64 / r.samples as f64,
+                        "accuracy": r.correct as f64 / r.samples as f64,
+                    }),
+                )
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&table)?);
+    } else {
+        println!(
+            "{:<10} {:>8} {:>9} {:>10} {:>9}",
+            "kind", "samples", "expected", "pass rate", "accuracy"
+        );
+        for (k, r) in &rows {
+            println!(
+                "{:<10} {:>8} {:>9} {:>9.1}% {:>8.1}%",
+                k.name(),
+                r.samples,
+                if k.expected_pass() { "pass" } else { "fail" },
+                100.0 * r.passed as f64 / r.samples as f64,
+                100.0 * r.correct as f64 / r.samples as f64
+            );
+        }
+        let (n, c) = rows
+            .values()
+            .fold((0, 0), |a, r| (a.0 + r.samples, a.1 + r.correct));
+        println!(
+            "{:<10} {:>8} {:>9} {:>10} {:>8.1}%",
+            "all",
+            n,
+            "",
+            "",
+            100.0 * c as f64 / n as f64
+        );
+    }
+    eprintln!("verified {} samples in {elapsed:.1} s", files.len());
+    Ok(())
+}
