@@ -114,17 +114,15 @@ fn verify(args: VerifyArgs) -> anyhow::Result<()> {
         other => other.into(),
     })?;
     if args.json {
-        let rows: Vec<serde_json::Value> = files
+        let rows: Vec<VerifyRow> = files
             .iter()
             .zip(&results)
-            .map(|(f, v)| {
-                serde_json::json!({
-                    "file": file_name(f),
-                    "pass": v.pass,
-                    "fraction": v.fraction,
-                    "clusters": v.clusters,
-                    "points": v.points,
-                })
+            .map(|(f, v)| VerifyRow {
+                file: file_name(f),
+                pass: v.pass,
+                fraction: v.fraction,
+                clusters: v.clusters,
+                points: v.points,
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&rows)?);
@@ -145,6 +143,16 @@ fn verify(args: VerifyArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// One line of `verify --json`, fields in the documented order.
+#[derive(serde::Serialize)]
+struct VerifyRow {
+    file: String,
+    pass: bool,
+    fraction: f32,
+    clusters: usize,
+    points: usize,
 }
 
 fn file_name(f: &Path) -> String {

@@ -43,6 +43,9 @@ pub struct ObjectsArgs {
     /// Folder of extra triangle meshes (`*.ply`, z up) used as main objects.
     #[arg(long)]
     pub meshes: Option<PathBuf>,
+    /// Up axis of the --meshes (`y` meshes are turned to z up).
+    #[arg(long, default_value = "z", value_parser = ["y", "z"])]
+    pub mesh_up: String,
     /// Probability that a scene's main object is one of --meshes.
     #[arg(long, default_value_t = 0.3)]
     pub mesh_probability: f64,
@@ -133,7 +136,7 @@ fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn load_meshes(dir: &std::path::Path) -> anyhow::Result<Vec<(String, Mesh)>> {
+fn load_meshes(dir: &std::path::Path, y_up: bool) -> anyhow::Result<Vec<(String, Mesh)>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading meshes folder {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -142,7 +145,13 @@ fn load_meshes(dir: &std::path::Path) -> anyhow::Result<Vec<(String, Mesh)>> {
     paths.sort();
     let mut out = Vec::new();
     for p in paths {
-        let mesh = read_ply(&p).with_context(|| format!("reading mesh {}", p.display()))?;
+        let mut mesh = read_ply(&p).with_context(|| format!("reading mesh {}", p.display()))?;
+        if y_up {
+            // (x, y, z) y-up → (x, −z, y) z-up, a proper rotation.
+            for v in &mut mesh.vertices {
+                *v = [v[0], -v[2], v[1]];
+            }
+        }
         anyhow::ensure!(
             mesh.has_faces(),
             "{} has no faces: meshes must be triangle meshes",
@@ -174,7 +183,7 @@ fn objects(args: ObjectsArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let meshes = match &args.meshes {
-        Some(dir) => load_meshes(dir)?,
+        Some(dir) => load_meshes(dir, args.mesh_up == "y")?,
         None => Vec::new(),
     };
     let params = ObjectDataParams {

@@ -1,0 +1,140 @@
+//! `synth objects` → `train-center-field` (with `--resume`) → `center-field verify|eval`,
+//! end to end through the binary.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn foundobj(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "foundobj {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn synth_train_verify_eval() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let ckpt = dir.path().join("cf.safetensors");
+    foundobj(&[
+        "synth",
+        "objects",
+        "--out",
+        s(&data),
+        "--samples",
+        "3",
+        "--seed",
+        "4",
+    ]);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("objects.json")).unwrap()).unwrap();
+    assert_eq!(manifest["scenes"], 3);
+    // A second run into the same folder needs --force.
+    let again = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args(["synth", "objects", "--out", s(&data), "--samples", "1"])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    let train = |steps: &str, resume: bool| {
+        let mut a = vec![
+            "train-center-field",
+            "--data",
+            s(&data),
+            "--config",
+            "small",
+            "--steps",
+            steps,
+            "--out",
+            s(&ckpt),
+            "--batch-size",
+            "2",
+            "--max-points",
+            "256",
+            "--checkpoint-every",
+            "2",
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        foundobj(&a);
+    };
+    train("2", false);
+    train("3", true);
+    let csv = std::fs::read_to_string(ckpt.with_extension("metrics.csv")).unwrap();
+    let steps: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(steps, vec!["1", "2", "3"], "{csv}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ckpt.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["step"], 3);
+    let scene = data.join("000000");
+    let out = foundobj(&[
+        "center-field",
+        "verify",
+        "--checkpoint",
+        s(&ckpt),
+        "--ply-dir",
+        s(&scene),
+        "--json",
+    ]);
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let plys = std::fs::read_dir(&scene)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "ply")
+        })
+        .count();
+    assert_eq!(rows.len(), plys);
+    for r in &rows {
+        assert!(r["file"].as_str().unwrap().ends_with(".ply"));
+        assert!(r["pass"].is_boolean() && r["fraction"].is_number() && r["clusters"].is_u64());
+        assert!(r["points"].as_u64().unwrap() >= 100);
+    }
+    let out = foundobj(&[
+        "center-field",
+        "eval",
+        "--checkpoint",
+        s(&ckpt),
+        "--data",
+        s(&data),
+        "--json",
+    ]);
+    let table: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(table["object"]["expected"], "pass");
+    assert_eq!(table["crop"]["expected"], "fail");
+    let rate = table["object"]["pass_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    // A missing checkpoint is an error naming it.
+    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args([
+            "center-field",
+            "verify",
+            "--checkpoint",
+            "/nonexistent.safetensors",
+            "--ply-dir",
+            s(&scene),
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/nonexistent.safetensors"));
+}
