@@ -182,3 +182,39 @@ fn verify_batch_is_ordered_batched_and_rejects_bad_candidates() {
     let v = net.verify_batch(&[&degenerate]).unwrap();
     assert!(!v[0].pass);
 }
+
+#[test]
+fn predict_without_padding_equals_the_padded_forward() {
+    use foundobj_models::center_field::verify::occupancy;
+    let net = CenterField::new(tiny(), 9, Device::Cpu).unwrap();
+    tch::manual_seed(10);
+    tch::no_grad(|| {
+        for (_, mut v) in net.var_store().variables() {
+            v.copy_(&(Tensor::randn(v.size(), (tch::Kind::Float, Device::Cpu)) * 0.3));
+        }
+    });
+    let a = normalise(&blob([0.0; 3], 1.0, 90)).unwrap();
+    let b = normalise(&blob([1.0, 0.0, 0.0], 0.5, 40)).unwrap();
+    let sets: Vec<&[[f32; 3]]> = vec![&a, &b];
+    let fields = net.predict(&sets);
+    let mut padded = vec![0f32; 2 * 90 * 3];
+    for (i, set) in sets.iter().enumerate() {
+        for (j, p) in set.iter().enumerate() {
+            padded[(i * 90 + j) * 3..(i * 90 + j) * 3 + 3].copy_from_slice(p);
+        }
+    }
+    let q = Tensor::from_slice(&padded).view([2, 90, 3]);
+    let full = tch::no_grad(|| net.forward(&occupancy(&sets, 8), &q));
+    for (i, f) in fields.iter().enumerate() {
+        assert_eq!(f.len(), sets[i].len());
+        for (j, c) in f.iter().enumerate() {
+            for (a, &want) in c.iter().enumerate() {
+                let got = full.double_value(&[i as i64, j as i64, a as i64]) as f32;
+                assert!(
+                    (got - want).abs() < 1e-5,
+                    "set {i} point {j}: {got} vs {want}"
+                );
+            }
+        }
+    }
+}

@@ -58,6 +58,10 @@ pub struct EvalArgs {
     /// Sample folder written by `foundobj synth objects`.
     #[arg(long)]
     pub data: PathBuf,
+    /// Only samples with fewer points than this (the reward verifies candidates of fewer
+    /// than 6000 voxels, REFERENCE §3.1); default: every sample.
+    #[arg(long)]
+    pub max_points: Option<usize>,
     /// Print the table as JSON.
     #[arg(long)]
     pub json: bool,
@@ -181,10 +185,13 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let mut rows: BTreeMap<SampleKind, KindRow> = BTreeMap::new();
     let start = std::time::Instant::now();
     for chunk in files.chunks(64) {
-        let samples = chunk
+        let mut samples = chunk
             .iter()
             .map(|f| read_sample(f).with_context(|| format!("reading {}", f.display())))
             .collect::<anyhow::Result<Vec<_>>>()?;
+        if let Some(max) = args.max_points {
+            samples.retain(|s| s.points.len() < max);
+        }
         let refs: Vec<&[[f32; 3]]> = samples.iter().map(|s| s.points.as_slice()).collect();
         let results = net.verify_batch_with(&refs, &params)?;
         for (s, v) in samples.iter().zip(results) {
@@ -195,6 +202,11 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
+    anyhow::ensure!(
+        !rows.is_empty(),
+        "no sample under {} has fewer than --max-points points",
+        args.data.display()
+    );
     if args.json {
         let table: BTreeMap<&str, serde_json::Value> = rows
             .iter()
@@ -238,6 +250,10 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
             100.0 * c as f64 / n as f64
         );
     }
-    eprintln!("verified {} samples in {elapsed:.1} s", files.len());
+    let verified: usize = rows.values().map(|r| r.samples).sum();
+    eprintln!(
+        "verified {verified} of {} samples in {elapsed:.1} s",
+        files.len()
+    );
     Ok(())
 }

@@ -193,8 +193,9 @@ impl Decoder {
         Tensor::stack(&grids, -1).view([s * s * s, 3])
     }
 
-    /// `latent [B, C, S, S, S]` → keys and values `[B, S³, H, dh]` each.
-    fn keys_values(&self, latent: &Tensor) -> (Tensor, Tensor) {
+    /// `latent [B, C, S, S, S]` → the cross-attention's (normalised) keys and values
+    /// `[B, S³, H, dh]` each, after the self-attention blocks.
+    pub fn keys_values(&self, latent: &Tensor) -> (Tensor, Tensor) {
         let b = latent.size()[0];
         let tokens = latent.flatten(2, -1).transpose(1, 2);
         let pos = self.fourier.embed(&self.cell_centres(latent.device()));
@@ -211,6 +212,11 @@ impl Decoder {
     /// `[B, N, 3]`. Each query attends only to its own sample's tokens.
     pub fn forward(&self, latent: &Tensor, queries: &Tensor) -> Tensor {
         let (k, v) = self.keys_values(latent);
+        self.query(&k, &v, queries)
+    }
+
+    /// The field at `queries [B, N, 3]` given the keys and values of [`Decoder::keys_values`].
+    pub fn query(&self, k: &Tensor, v: &Tensor, queries: &Tensor) -> Tensor {
         let (b, n, _) = queries.size3().expect("queries are [B, N, 3]");
         let dh = self.width / self.heads;
         let chunks: Vec<Tensor> = (0..n)
@@ -223,7 +229,7 @@ impl Decoder {
                     .apply(&self.query_embed)
                     .apply(&self.to_q)
                     .view([b, len, self.heads, dh]);
-                attend(&self.q_norm.forward(&q), &k, &v)
+                attend(&self.q_norm.forward(&q), k, v)
                     .apply(&self.to_out)
                     .apply(&self.head_norm)
                     .silu()

@@ -90,25 +90,17 @@ pub fn cell(p: [f32; 3], grid: i64) -> [i64; 3] {
     p.map(|v| (((v + 0.5) * grid as f32).floor() as i64).clamp(0, grid - 1))
 }
 
-/// Occupancy grids `[B, 1, G, G, G]` (float 0/1) and zero-padded queries `[B, N_max, 3]` of a
-/// batch of normalised point sets.
-pub fn occupancy_and_queries(sets: &[&[[f32; 3]]], grid: i64) -> (Tensor, Tensor) {
-    let b = sets.len();
+/// Occupancy grids `[B, 1, G, G, G]` (float 0/1) of a batch of normalised point sets.
+pub fn occupancy(sets: &[&[[f32; 3]]], grid: i64) -> Tensor {
     let g = grid as usize;
-    let n_max = sets.iter().map(|s| s.len()).max().unwrap_or(0);
-    let mut occ = vec![0f32; b * g * g * g];
-    let mut queries = vec![0f32; b * n_max * 3];
+    let mut occ = vec![0f32; sets.len() * g * g * g];
     for (i, set) in sets.iter().enumerate() {
-        for (j, p) in set.iter().enumerate() {
+        for p in set.iter() {
             let [x, y, z] = cell(*p, grid).map(|v| v as usize);
             occ[((i * g + x) * g + y) * g + z] = 1.0;
-            queries[(i * n_max + j) * 3..(i * n_max + j) * 3 + 3].copy_from_slice(p);
         }
     }
-    (
-        Tensor::from_slice(&occ).view([b as i64, 1, grid, grid, grid]),
-        Tensor::from_slice(&queries).view([b as i64, n_max as i64, 3]),
-    )
+    Tensor::from_slice(&occ).view([sets.len() as i64, 1, grid, grid, grid])
 }
 
 /// Gate, shift and DBSCAN of one candidate given its normalised points and predicted field.
@@ -146,30 +138,39 @@ pub fn verdict(
 }
 
 impl CenterField {
-    /// The predicted field at every point of each normalised point set, batched.
+    /// The predicted field at every point of each normalised point set. The encoder and the
+    /// self-attention blocks run batched; each set's queries then attend to its own tokens
+    /// without padding.
     pub fn predict(&self, sets: &[&[[f32; 3]]]) -> Vec<Vec<[f32; 3]>> {
         if sets.is_empty() {
             return Vec::new();
         }
-        let (occ, queries) = occupancy_and_queries(sets, self.config.grid);
+        let occ = occupancy(sets, self.config.grid);
         let device = self.device();
-        let out = tch::no_grad(|| self.forward(&occ.to_device(device), &queries.to_device(device)))
-            .to_kind(Kind::Float)
-            .to_device(tch::Device::Cpu)
-            .contiguous();
-        let n_max = queries.size()[1] as usize;
-        let flat: Vec<f32> = Vec::try_from(&out.view([-1])).expect("field is a float tensor");
-        sets.iter()
-            .enumerate()
-            .map(|(i, set)| {
-                (0..set.len())
-                    .map(|j| {
-                        let o = (i * n_max + j) * 3;
-                        [flat[o], flat[o + 1], flat[o + 2]]
-                    })
-                    .collect()
-            })
-            .collect()
+        tch::no_grad(|| {
+            let (k, v) = self
+                .decoder
+                .keys_values(&self.encode(&occ.to_device(device)));
+            sets.iter()
+                .enumerate()
+                .map(|(i, set)| {
+                    let flat: Vec<f32> = set.iter().flatten().copied().collect();
+                    let q = Tensor::from_slice(&flat)
+                        .view([1, set.len() as i64, 3])
+                        .to_device(device);
+                    let i = i as i64;
+                    let out = self
+                        .decoder
+                        .query(&k.narrow(0, i, 1), &v.narrow(0, i, 1), &q)
+                        .to_kind(Kind::Float)
+                        .to_device(tch::Device::Cpu)
+                        .contiguous()
+                        .view([-1]);
+                    let values: Vec<f32> = Vec::try_from(&out).expect("field is a float tensor");
+                    values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+                })
+                .collect()
+        })
     }
 
     /// Verifies candidates (metric point sets) with the default [`VerifyParams`].
