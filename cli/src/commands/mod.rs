@@ -1,9 +1,11 @@
 //! One module per subcommand; each has `Args` (clap) and `run`.
 
 pub mod baseline;
+pub mod center_field;
 pub mod dbscan;
 pub mod eval;
 pub mod inspect;
 pub mod prepare;
 pub mod superpoints;
 pub mod synth;
+pub mod train_center_field;
