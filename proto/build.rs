@@ -1,0 +1,28 @@
+//! Generates the `foundobj.v1` messages and services with a vendored protoc, and the file
+//! descriptor set that server reflection serves.
+
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // tonic-prost-build does not declare its inputs: without this, edits to the .proto files
+    // would be silently ignored.
+    println!("cargo:rerun-if-changed=proto");
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    let protoc = protoc_bin_vendored::protoc_bin_path()?;
+    let mut config = tonic_prost_build::Config::new();
+    config.protoc_executable(protoc);
+    // Bulk arrays travel as `bytes`; decode them into `bytes::Bytes` (no copy out of the frame).
+    config.bytes(["."]);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("foundobj_v1_descriptor.bin"))
+        .compile_with_config(
+            config,
+            &[
+                "proto/foundobj/v1/scene.proto",
+                "proto/foundobj/v1/reward.proto",
+                "proto/foundobj/v1/learner.proto",
+            ],
+            &["proto"],
+        )?;
+    Ok(())
+}

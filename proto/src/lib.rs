@@ -1,0 +1,17 @@
+//! The `foundobj.v1` schema: one definition of every message that crosses a process boundary
+//! (gRPC between machines, the same prost-encoded bytes over iceoryx2 on one machine).
+//!
+//! * `proto/foundobj/v1/scene.proto`: scene data uploaded inline (bulk arrays as `bytes`).
+//! * `proto/foundobj/v1/reward.proto`: `RewardService` and the shared-memory envelope.
+//! * `proto/foundobj/v1/learner.proto`: `LearnerService` and the actor messages (a sketch the
+//!   learner and actor issues extend).
+
+/// Generated messages, clients and servers of package `foundobj.v1`.
+#[allow(missing_docs, clippy::all)]
+pub mod v1 {
+    tonic::include_proto!("foundobj.v1");
+
+    /// The encoded `FileDescriptorSet` of the package, for gRPC server reflection.
+    pub const FILE_DESCRIPTOR_SET: &[u8] =
+        tonic::include_file_descriptor_set!("foundobj_v1_descriptor");
+}
