@@ -20,6 +20,9 @@ pub enum Error {
     /// The request needs something this server was not started with (e.g. a dataset).
     #[error("{0}")]
     FailedPrecondition(String),
+    /// The server cannot be reached, went away, or did not answer in time.
+    #[error("{0}")]
+    Unavailable(String),
     /// The server is shutting down.
     #[error("reward server is shutting down")]
     ShuttingDown,
@@ -48,7 +51,7 @@ impl Error {
             Error::InvalidArgument(_) => tonic::Code::InvalidArgument,
             Error::ResourceExhausted(_) => tonic::Code::ResourceExhausted,
             Error::FailedPrecondition(_) => tonic::Code::FailedPrecondition,
-            Error::ShuttingDown => tonic::Code::Unavailable,
+            Error::Unavailable(_) | Error::ShuttingDown => tonic::Code::Unavailable,
             Error::Internal(_) => tonic::Code::Internal,
         }
     }
@@ -60,6 +63,7 @@ impl Error {
             tonic::Code::InvalidArgument => Error::InvalidArgument(message),
             tonic::Code::ResourceExhausted => Error::ResourceExhausted(message),
             tonic::Code::FailedPrecondition => Error::FailedPrecondition(message),
+            tonic::Code::Unavailable => Error::Unavailable(message),
             _ => Error::Internal(message),
         }
     }

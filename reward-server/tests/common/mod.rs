@@ -2,6 +2,8 @@
 //! of four superpoints each (2 cm point spacing, 0.3–0.8 m high) standing on a coarse floor.
 #![allow(dead_code)]
 
+pub mod server;
+
 use std::path::Path;
 
 use foundobj_core::dataset::{Dataset, DatasetManifest};

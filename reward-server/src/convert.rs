@@ -1,0 +1,312 @@
+//! Conversions between the `foundobj.v1` messages and the scoring core's types.
+
+use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
+use foundobj_core::neighbours::{NeighbourParams, superpoint_graphs};
+use foundobj_core::{Csr, Features, Scene};
+use foundobj_proto::v1 as pb;
+
+use crate::error::{Error, Result};
+use crate::scoring::{Candidate, Gate, SceneInfo, ScoreResult};
+
+/// A scene info message.
+pub fn scene_info(info: &SceneInfo) -> pb::SceneInfo {
+    pb::SceneInfo {
+        scene_id: info.scene_id.clone(),
+        num_points: info.num_points as u64,
+        num_superpoints: info.num_superpoints as u32,
+        num_possible: info.num_possible as u32,
+        feature_dim: info.feature_dim as u32,
+        num_edges: info.num_edges as u64,
+        bank_len: info.bank_len as u32,
+        source: info.source.as_str().to_string(),
+    }
+}
+
+/// Candidates of a score request.
+pub fn candidates(request: &pb::ScoreRequest) -> Vec<Candidate> {
+    request
+        .candidates
+        .iter()
+        .map(|c| Candidate {
+            scene: c.scene_id.clone(),
+            superpoints: c.superpoints.clone(),
+        })
+        .collect()
+}
+
+fn gate(g: Option<Gate>) -> pb::Gate {
+    match g {
+        None => pb::Gate::None,
+        Some(Gate::TooFewVoxels) => pb::Gate::TooFewVoxels,
+        Some(Gate::TooManyVoxels) => pb::Gate::TooManyVoxels,
+        Some(Gate::TooFewSuperpoints) => pb::Gate::TooFewSuperpoints,
+        Some(Gate::ExtentXyTooSmall) => pb::Gate::ExtentXyTooSmall,
+        Some(Gate::ExtentXyTooLarge) => pb::Gate::ExtentXyTooLarge,
+        Some(Gate::ExtentZTooLarge) => pb::Gate::ExtentZTooLarge,
+    }
+}
+
+fn gate_back(g: pb::Gate) -> Option<Gate> {
+    match g {
+        pb::Gate::None => None,
+        pb::Gate::TooFewVoxels => Some(Gate::TooFewVoxels),
+        pb::Gate::TooManyVoxels => Some(Gate::TooManyVoxels),
+        pb::Gate::TooFewSuperpoints => Some(Gate::TooFewSuperpoints),
+        pb::Gate::ExtentXyTooSmall => Some(Gate::ExtentXyTooSmall),
+        pb::Gate::ExtentXyTooLarge => Some(Gate::ExtentXyTooLarge),
+        pb::Gate::ExtentZTooLarge => Some(Gate::ExtentZTooLarge),
+    }
+}
+
+/// A candidate result message.
+pub fn result(r: &ScoreResult) -> pb::CandidateResult {
+    let e = &r.evidence;
+    pb::CandidateResult {
+        reward: r.reward,
+        success: r.success,
+        evidence: Some(pb::Evidence {
+            eligibility: Some(pb::Eligibility {
+                eligible: e.eligibility.eligible,
+                failed_gate: gate(e.eligibility.failed_gate) as i32,
+                voxels: e.eligibility.voxels,
+                possible_superpoints: e.eligibility.possible_superpoints,
+                extent_xy: e.eligibility.extent_xy,
+                extent_z: e.eligibility.extent_z,
+                center_field_eligible: e.eligibility.center_field_eligible,
+            }),
+            geometric: e.geometric.as_ref().map(|g| pb::GeometricEvidence {
+                pass: g.pass,
+                dominant_fraction: g.dominant_fraction,
+                clusters: g.clusters,
+                points: g.points,
+                skipped: g.skipped.clone().unwrap_or_default(),
+            }),
+            semantic: e.semantic.as_ref().map(|s| pb::SemanticEvidence {
+                pass: s.pass,
+                cost: s.cost,
+                threshold: s.threshold,
+                bank_rank: s.bank_rank.map_or(0, |r| r as u32),
+                bank_len: s.bank_len as u32,
+                degenerate: s.degenerate,
+            }),
+        }),
+    }
+}
+
+/// A candidate result message back into the core's type (the client side).
+pub fn result_back(r: &pb::CandidateResult) -> ScoreResult {
+    use crate::scoring::{Eligibility, Evidence, GeometricEvidence, SemanticEvidence};
+    let e = r.evidence.clone().unwrap_or_default();
+    let el = e.eligibility.unwrap_or_default();
+    ScoreResult {
+        reward: r.reward,
+        success: r.success,
+        evidence: Evidence {
+            eligibility: Eligibility {
+                eligible: el.eligible,
+                failed_gate: gate_back(el.failed_gate()),
+                voxels: el.voxels,
+                possible_superpoints: el.possible_superpoints,
+                extent_xy: el.extent_xy,
+                extent_z: el.extent_z,
+                center_field_eligible: el.center_field_eligible,
+            },
+            geometric: e.geometric.map(|g| GeometricEvidence {
+                pass: g.pass,
+                dominant_fraction: g.dominant_fraction,
+                clusters: g.clusters,
+                points: g.points,
+                skipped: (!g.skipped.is_empty()).then_some(g.skipped),
+            }),
+            semantic: e.semantic.map(|s| SemanticEvidence {
+                pass: s.pass,
+                cost: s.cost,
+                threshold: s.threshold,
+                bank_rank: (s.bank_rank > 0).then_some(s.bank_rank as usize),
+                bank_len: s.bank_len as usize,
+                degenerate: s.degenerate,
+            }),
+        },
+    }
+}
+
+/// A bank message.
+pub fn bank(scene_id: &str, snapshot: &BankSnapshot, threshold: f64) -> pb::GetBankResponse {
+    pb::GetBankResponse {
+        scene_id: scene_id.to_string(),
+        variant: match snapshot.config.variant {
+            CutCostVariant::Official => "official",
+            CutCostVariant::Paper => "paper",
+        }
+        .into(),
+        bank_size: snapshot.config.bank_size as u32,
+        threshold,
+        entries: snapshot
+            .entries
+            .iter()
+            .map(|e| pb::BankEntry {
+                superpoints: e.region.clone(),
+                cost: e.cost,
+                score: e.score,
+            })
+            .collect(),
+    }
+}
+
+fn le_f32(field: &str, bytes: &[u8]) -> Result<Vec<f32>> {
+    if !bytes.len().is_multiple_of(4) {
+        return Err(Error::invalid(format!(
+            "inline scene: `{field}` has {} bytes, not a whole number of f32 values",
+            bytes.len()
+        )));
+    }
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
+}
+
+fn le_u32(field: &str, bytes: &[u8]) -> Result<Vec<u32>> {
+    if !bytes.len().is_multiple_of(4) {
+        return Err(Error::invalid(format!(
+            "inline scene: `{field}` has {} bytes, not a whole number of u32 values",
+            bytes.len()
+        )));
+    }
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
+}
+
+/// Encodes f32 values as little-endian bytes.
+pub fn f32_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
+    values.into_iter().flat_map(f32::to_le_bytes).collect()
+}
+
+/// Encodes u32 values as little-endian bytes.
+pub fn u32_bytes(values: impl IntoIterator<Item = u32>) -> Vec<u8> {
+    values.into_iter().flat_map(u32::to_le_bytes).collect()
+}
+
+/// The inline form of a scene (the client side of an upload).
+pub fn scene_data(scene: &Scene) -> pb::SceneData {
+    let (feature_dim, features) = match &scene.sp_feature {
+        Some(f) => (f.dim as u32, f32_bytes(f.data.iter().copied())),
+        None => (0, Vec::new()),
+    };
+    pb::SceneData {
+        xyz: f32_bytes(scene.xyz.iter().flatten().copied()).into(),
+        superpoint: u32_bytes(scene.superpoint.iter().copied()).into(),
+        feature_dim,
+        features: features.into(),
+        adj_offset: u32_bytes(scene.adjacency.offset.iter().copied()).into(),
+        adj_id: u32_bytes(scene.adjacency.id.iter().copied()).into(),
+        rgb: scene
+            .rgb
+            .iter()
+            .flatten()
+            .copied()
+            .collect::<Vec<u8>>()
+            .into(),
+    }
+}
+
+/// Decodes an uploaded scene and checks it: whole arrays, consistent lengths, finite values
+/// (the scene's own validation names the array and the row), features of `expected_dim`
+/// columns when the server's dataset fixes one. Missing adjacency is computed from the points.
+pub fn scene_from_data(
+    id: &str,
+    data: &pb::SceneData,
+    expected_dim: Option<usize>,
+) -> Result<Scene> {
+    let xyz_flat = le_f32("xyz", &data.xyz)?;
+    if !xyz_flat.len().is_multiple_of(3) {
+        return Err(Error::invalid(format!(
+            "inline scene: `xyz` holds {} values, not N×3",
+            xyz_flat.len()
+        )));
+    }
+    let xyz: Vec<[f32; 3]> = xyz_flat
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let n = xyz.len();
+    if let Some(i) = xyz.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+        return Err(Error::invalid(format!(
+            "inline scene {id:?}: point {i} has a non-finite coordinate {:?}",
+            xyz[i]
+        )));
+    }
+    let superpoint = le_u32("superpoint", &data.superpoint)?;
+    if superpoint.len() != n {
+        return Err(Error::invalid(format!(
+            "inline scene {id:?}: {} superpoint ids for {n} points",
+            superpoint.len()
+        )));
+    }
+    let k = superpoint.iter().max().map_or(0, |&m| m as usize + 1);
+    let dim = data.feature_dim as usize;
+    let sp_feature = if dim == 0 {
+        if !data.features.is_empty() {
+            return Err(Error::invalid(format!(
+                "inline scene {id:?}: features given but feature_dim is 0"
+            )));
+        }
+        None
+    } else {
+        if let Some(expected) = expected_dim
+            && expected != dim
+        {
+            return Err(Error::invalid(format!(
+                "inline scene {id:?}: feature dimension mismatch: {dim}, the server's dataset uses {expected}"
+            )));
+        }
+        let values = le_f32("features", &data.features)?;
+        if values.len() != k * dim {
+            return Err(Error::invalid(format!(
+                "inline scene {id:?}: feature dimension mismatch: {} values are not {k} superpoints × {dim}",
+                values.len()
+            )));
+        }
+        Some(Features::new(k, dim, values)?)
+    };
+    let rgb = if data.rgb.is_empty() {
+        vec![[128, 128, 128]; n]
+    } else if data.rgb.len() == 3 * n {
+        data.rgb
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect()
+    } else {
+        return Err(Error::invalid(format!(
+            "inline scene {id:?}: `rgb` has {} bytes for {n} points (need 3 per point or none)",
+            data.rgb.len()
+        )));
+    };
+    let adjacency = if data.adj_offset.is_empty() && data.adj_id.is_empty() {
+        superpoint_graphs(&xyz, &superpoint, k, &NeighbourParams::default())?.adjacency
+    } else {
+        Csr {
+            offset: le_u32("adj_offset", &data.adj_offset)?,
+            id: le_u32("adj_id", &data.adj_id)?,
+        }
+    };
+    let scene = Scene {
+        name: id.to_string(),
+        normal: vec![[0.0, 0.0, 0.0]; n],
+        xyz,
+        rgb,
+        superpoint,
+        sp_feature,
+        // The reward server never reads contact neighbours; one empty row per superpoint.
+        neighbours: Csr {
+            offset: vec![0; k + 1],
+            id: Vec::new(),
+        },
+        adjacency,
+        faces: None,
+    };
+    scene.validate(std::path::Path::new(id))?;
+    Ok(scene)
+}

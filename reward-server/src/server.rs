@@ -1,0 +1,231 @@
+//! A whole reward server: transports, metrics endpoint, periodic bank snapshots, and the
+//! graceful shutdown that drains requests, snapshots banks and releases shared memory.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::sync::watch;
+
+use crate::error::{Error, Result};
+use crate::handler::RewardHandler;
+use crate::shm::{ShmConfig, ShmServer, parse_address};
+use crate::{grpc, metrics, snapshot};
+
+/// One listening address.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Listen {
+    /// gRPC on a TCP address (`127.0.0.1:PORT`, port 0 picks one).
+    Grpc(SocketAddr),
+    /// Shared memory, `shm://NAME`.
+    Shm(String),
+}
+
+impl std::str::FromStr for Listen {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        if let Some(name) = parse_address(s) {
+            return Ok(Listen::Shm(name.to_string()));
+        }
+        let bare = s.strip_prefix("http://").unwrap_or(s);
+        bare.parse().map(Listen::Grpc).map_err(|e| {
+            Error::invalid(format!(
+                "listen address {s:?}: expected IP:PORT (e.g. 127.0.0.1:50051) or shm://NAME ({e})"
+            ))
+        })
+    }
+}
+
+/// How to run the server's transports and operations.
+#[derive(Clone, Debug)]
+pub struct ServerOptions {
+    /// Where to listen (at least one).
+    pub listen: Vec<Listen>,
+    /// Prometheus `/metrics` address.
+    pub metrics_addr: Option<SocketAddr>,
+    /// Bank snapshot file: restored on start, written every `snapshot_every` and on shutdown.
+    pub snapshot_path: Option<PathBuf>,
+    /// Period of the snapshots.
+    pub snapshot_every: Duration,
+    /// Shared-memory limits.
+    pub shm: ShmConfig,
+    /// Concurrent gRPC streams per connection.
+    pub max_concurrent_streams: u32,
+    /// How long shutdown waits for answers in flight.
+    pub drain_timeout: Duration,
+}
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        ServerOptions {
+            listen: Vec::new(),
+            metrics_addr: None,
+            snapshot_path: None,
+            snapshot_every: Duration::from_secs(60),
+            shm: ShmConfig::default(),
+            max_concurrent_streams: 256,
+            drain_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// A started server.
+#[derive(Debug)]
+pub struct RunningServer {
+    handler: Arc<RewardHandler>,
+    grpc_addrs: Vec<SocketAddr>,
+    metrics_addr: Option<SocketAddr>,
+    stop: watch::Sender<bool>,
+    tasks: Vec<tokio::task::JoinHandle<Result<()>>>,
+    shm: Vec<ShmServer>,
+    options: ServerOptions,
+}
+
+async fn stopped(mut rx: watch::Receiver<bool>) {
+    let _ = rx.wait_for(|&s| s).await;
+}
+
+impl RunningServer {
+    /// Restores the bank snapshot (if any) and starts every listener.
+    pub async fn start(handler: Arc<RewardHandler>, options: ServerOptions) -> Result<Self> {
+        if options.listen.is_empty() {
+            return Err(Error::invalid("no --listen address given"));
+        }
+        if let Some(path) = &options.snapshot_path
+            && let Some(banks) = snapshot::load(path)?
+        {
+            tracing::info!(path = %path.display(), scenes = banks.len(), "restoring bank snapshot");
+            handler.core().restore_banks(banks)?;
+        }
+        let (stop, stop_rx) = watch::channel(false);
+        let mut tasks = Vec::new();
+        let mut grpc_addrs = Vec::new();
+        let mut shm = Vec::new();
+        for listen in &options.listen {
+            match listen {
+                Listen::Grpc(addr) => {
+                    let (listener, local) = grpc::bind(*addr).await?;
+                    tracing::info!(%local, "gRPC transport listening");
+                    grpc_addrs.push(local);
+                    tasks.push(tokio::spawn(grpc::serve(
+                        handler.clone(),
+                        listener,
+                        options.max_concurrent_streams,
+                        stopped(stop_rx.clone()),
+                    )));
+                }
+                Listen::Shm(name) => {
+                    let (h, cfg, name) = (handler.clone(), options.shm.clone(), name.clone());
+                    let runtime = tokio::runtime::Handle::current();
+                    let server = tokio::task::spawn_blocking(move || {
+                        ShmServer::start(&name, h, runtime, cfg)
+                    })
+                    .await
+                    .map_err(|e| Error::Internal(format!("shm start: {e}")))??;
+                    shm.push(server);
+                }
+            }
+        }
+        let metrics_addr = match options.metrics_addr {
+            Some(addr) => {
+                let (listener, local) = grpc::bind(addr).await?;
+                tracing::info!(%local, "metrics at http://{local}/metrics");
+                let m = handler.metrics().clone();
+                let done = stopped(stop_rx.clone());
+                tasks.push(tokio::spawn(async move {
+                    metrics::serve(m, listener, done)
+                        .await
+                        .map_err(|e| Error::Internal(format!("metrics endpoint: {e}")))
+                }));
+                Some(local)
+            }
+            None => None,
+        };
+        if let Some(path) = options.snapshot_path.clone() {
+            let h = handler.clone();
+            let every = options.snapshot_every.max(Duration::from_millis(10));
+            let mut rx = stop_rx.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut tick = tokio::time::interval(every);
+                tick.tick().await;
+                loop {
+                    tokio::select! {
+                        _ = tick.tick() => {}
+                        _ = rx.wait_for(|&s| s) => return Ok(()),
+                    }
+                    let (h, path) = (h.clone(), path.clone());
+                    let saved = tokio::task::spawn_blocking(move || {
+                        snapshot::save(&path, &h.core().snapshot_banks())
+                    })
+                    .await;
+                    match saved {
+                        Ok(Ok(())) => tracing::debug!("bank snapshot written"),
+                        Ok(Err(e)) => tracing::warn!(error = %e, "bank snapshot failed"),
+                        Err(e) => tracing::warn!(error = %e, "bank snapshot task failed"),
+                    }
+                }
+            }));
+        }
+        Ok(RunningServer {
+            handler,
+            grpc_addrs,
+            metrics_addr,
+            stop,
+            tasks,
+            shm,
+            options,
+        })
+    }
+
+    /// The bound gRPC addresses, in `--listen` order.
+    pub fn grpc_addrs(&self) -> &[SocketAddr] {
+        &self.grpc_addrs
+    }
+
+    /// The bound metrics address.
+    pub fn metrics_addr(&self) -> Option<SocketAddr> {
+        self.metrics_addr
+    }
+
+    /// The handler.
+    pub fn handler(&self) -> &Arc<RewardHandler> {
+        &self.handler
+    }
+
+    /// Graceful shutdown: stop accepting, finish the requests in flight, score what is queued,
+    /// write the final bank snapshot, release the shared memory.
+    pub async fn shutdown(self) -> Result<()> {
+        let _ = self.stop.send(true);
+        let mut first_error = None;
+        for t in self.tasks {
+            match t.await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    first_error.get_or_insert(e);
+                }
+                Err(e) => {
+                    first_error.get_or_insert(Error::Internal(format!("server task: {e}")));
+                }
+            }
+        }
+        let grace = self.options.drain_timeout;
+        let shm = self.shm;
+        let handler = self.handler.clone();
+        tokio::task::spawn_blocking(move || -> Result<()> {
+            for s in shm {
+                s.stop(grace)?;
+            }
+            handler.drain();
+            Ok(())
+        })
+        .await
+        .map_err(|e| Error::Internal(format!("shutdown: {e}")))??;
+        if let Some(path) = &self.options.snapshot_path {
+            snapshot::save(path, &self.handler.core().snapshot_banks())?;
+            tracing::info!(path = %path.display(), "final bank snapshot written");
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+}

@@ -1,0 +1,72 @@
+//! Starts a real reward server (gRPC on 127.0.0.1:0 and an iceoryx2 service) in the test.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use foundobj_core::dataset::Dataset;
+use reward_server::batching::BatchConfig;
+use reward_server::client::RewardClient;
+use reward_server::handler::{Limits, RewardHandler};
+use reward_server::metrics::Metrics;
+use reward_server::scoring::{ScoringConfig, ScoringCore};
+use reward_server::server::{Listen, RunningServer, ServerOptions};
+
+/// A running server and how to reach it.
+pub struct TestServer {
+    pub server: RunningServer,
+    pub grpc: String,
+    pub shm: String,
+}
+
+/// A unique shm name for this process and `tag`.
+pub fn shm_name(tag: &str) -> String {
+    format!("fotest-{}-{tag}", std::process::id())
+}
+
+pub async fn start(
+    tag: &str,
+    config: ScoringConfig,
+    dataset: Option<Dataset>,
+    limits: Limits,
+    snapshot: Option<&Path>,
+) -> TestServer {
+    let core = Arc::new(ScoringCore::new(config).unwrap());
+    let handler = Arc::new(
+        RewardHandler::new(
+            core,
+            dataset,
+            BatchConfig::default(),
+            limits,
+            Arc::new(Metrics::new().unwrap()),
+        )
+        .unwrap(),
+    );
+    let name = shm_name(tag);
+    let server = RunningServer::start(
+        handler,
+        ServerOptions {
+            listen: vec![
+                Listen::Grpc("127.0.0.1:0".parse().unwrap()),
+                Listen::Shm(name.clone()),
+            ],
+            metrics_addr: Some("127.0.0.1:0".parse().unwrap()),
+            snapshot_path: snapshot.map(Path::to_path_buf),
+            ..ServerOptions::default()
+        },
+    )
+    .await
+    .unwrap();
+    let grpc = format!("http://{}", server.grpc_addrs()[0]);
+    TestServer {
+        server,
+        grpc,
+        shm: format!("shm://{name}"),
+    }
+}
+
+pub async fn connect(address: &str) -> RewardClient {
+    RewardClient::connect(address, Duration::from_secs(10), 512 << 20)
+        .await
+        .unwrap()
+}

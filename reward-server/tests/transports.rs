@@ -1,0 +1,236 @@
+//! A real server on 127.0.0.1:0 and a real iceoryx2 service: both transports give identical
+//! results, every bad input is a precise error, and the server keeps serving.
+
+mod common;
+
+use foundobj_proto::v1 as pb;
+use reward_server::Error;
+use reward_server::convert::{f32_bytes, scene_data};
+use reward_server::handler::Limits;
+use reward_server::scoring::{Candidate, RewardRule, ScoringConfig};
+
+fn semantic() -> ScoringConfig {
+    ScoringConfig {
+        rule: RewardRule::SemanticOnly,
+        ..Default::default()
+    }
+}
+
+fn cands(scene: &str, sets: &[Vec<u32>]) -> Vec<Candidate> {
+    sets.iter()
+        .map(|s| Candidate {
+            scene: scene.into(),
+            superpoints: s.clone(),
+        })
+        .collect()
+}
+
+fn load(id: &str) -> pb::LoadSceneRequest {
+    pb::LoadSceneRequest {
+        scene_id: id.into(),
+        inline: None,
+        replace: false,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn both_transports_give_identical_results_and_banks() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = common::dataset(dir.path());
+    let t = common::server::start("same", semantic(), Some(ds), Limits::default(), None).await;
+    let mut grpc = common::server::connect(&t.grpc).await;
+    let mut shm = common::server::connect(&t.shm).await;
+
+    let info = grpc.load_scene(load("a")).await.unwrap();
+    assert_eq!(info.source, "dataset");
+    assert_eq!(info.num_superpoints, common::FLOOR + 1);
+    let listed = shm.list_scenes().await.unwrap();
+    assert_eq!(listed.loaded.len(), 1);
+    assert_eq!(listed.available, vec!["a".to_string(), "plain".to_string()]);
+
+    let candidates = cands("a", &common::windows());
+    let by_grpc = grpc.score(&candidates).await.unwrap();
+    let bank_grpc = grpc.get_bank("a").await.unwrap();
+    assert_eq!(bank_grpc.entries.len(), 20);
+    assert_eq!(shm.reset_bank(Some("a")).await.unwrap(), 1);
+    assert!(grpc.get_bank("a").await.unwrap().entries.is_empty());
+    let by_shm = shm.score(&candidates).await.unwrap();
+    let bank_shm = shm.get_bank("a").await.unwrap();
+    assert_eq!(
+        by_grpc, by_shm,
+        "identical results over gRPC and shared memory"
+    );
+    assert_eq!(bank_grpc, bank_shm);
+    assert_eq!(by_grpc.len(), candidates.len());
+    assert!(by_grpc.iter().any(|r| r.success) && by_grpc.iter().any(|r| !r.success));
+
+    // The same results as the in-process core.
+    let core = reward_server::scoring::ScoringCore::new(semantic()).unwrap();
+    core.load_scene("a", common::scene("a", true)).unwrap();
+    let direct: Vec<_> = core
+        .score(&candidates)
+        .into_iter()
+        .map(Result::unwrap)
+        .collect();
+    assert_eq!(direct, by_shm);
+
+    // Metrics saw both transports.
+    let metrics = reqwest_free_get(t.server.metrics_addr().unwrap()).await;
+    assert!(
+        metrics
+            .contains("reward_requests_total{code=\"Ok\",method=\"Score\",transport=\"grpc\"} 1"),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains("reward_candidates_total{transport=\"shm\"} 75"),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains("reward_bank_entries{scene=\"a\"} 20"),
+        "{metrics}"
+    );
+    t.server.shutdown().await.unwrap();
+}
+
+/// GET /metrics over a plain TCP socket (HTTP/1.1, connection close).
+async fn reqwest_free_get(addr: std::net::SocketAddr) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .await
+        .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).await.unwrap();
+    assert!(out.starts_with("HTTP/1.1 200"), "{out}");
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_is_a_precise_error_on_both_transports_and_the_server_keeps_serving() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = common::dataset(dir.path());
+    let limits = Limits {
+        max_message_bytes: 4 << 20,
+        max_candidates_per_request: 100,
+    };
+    let t = common::server::start("errors", semantic(), Some(ds), limits, None).await;
+    for address in [t.grpc.clone(), t.shm.clone()] {
+        let mut c = common::server::connect(&address).await;
+        c.load_scene(load("a")).await.unwrap();
+        c.load_scene(load("plain")).await.unwrap();
+        let invalid = |e: Error, needle: &str| {
+            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{address}: {e}");
+            assert!(
+                e.to_string().contains(needle),
+                "{address}: `{e}` should name {needle:?}"
+            );
+        };
+        let e = c
+            .score(&cands("nowhere", &[vec![1, 2, 3]]))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), tonic::Code::NotFound, "{address}: {e}");
+        assert!(e.to_string().contains("nowhere"), "{e}");
+        let e = c.load_scene(load("nowhere")).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::NotFound, "{address}: {e}");
+        invalid(
+            c.score(&cands("a", &[vec![]])).await.unwrap_err(),
+            "no superpoints",
+        );
+        invalid(
+            c.score(&cands("a", &[vec![1, 2, 3], vec![4, 4, 5]]))
+                .await
+                .unwrap_err(),
+            "candidate 1: superpoint id 4 appears more than once",
+        );
+        invalid(
+            c.score(&cands("a", &[vec![1, 77]])).await.unwrap_err(),
+            "superpoint id 77 is out of range 0..41",
+        );
+        invalid(
+            c.score(&cands("plain", &[vec![1, 2, 3]]))
+                .await
+                .unwrap_err(),
+            "no semantic features",
+        );
+        invalid(
+            c.score(&cands("a", &vec![vec![1, 2, 3]; 101]))
+                .await
+                .unwrap_err(),
+            "101 candidates exceed the limit of 100",
+        );
+
+        let mut nan = common::scene("up", true);
+        nan.xyz[17][1] = f32::NAN;
+        let e = c
+            .load_scene(pb::LoadSceneRequest {
+                scene_id: "up".into(),
+                inline: Some(scene_data(&nan)),
+                replace: true,
+            })
+            .await
+            .unwrap_err();
+        invalid(e, "point 17 has a non-finite coordinate");
+
+        let mut data = scene_data(&common::scene("up", true));
+        data.feature_dim = 8;
+        data.features = f32_bytes(vec![0.5; 41 * 8]).into();
+        let e = c
+            .load_scene(pb::LoadSceneRequest {
+                scene_id: "up".into(),
+                inline: Some(data),
+                replace: true,
+            })
+            .await
+            .unwrap_err();
+        invalid(
+            e,
+            "feature dimension mismatch: 8, the server's dataset uses 16",
+        );
+
+        let mut data = scene_data(&common::scene("up", true));
+        data.features = f32_bytes(vec![0.5; 41 * 16 - 3]).into();
+        let e = c
+            .load_scene(pb::LoadSceneRequest {
+                scene_id: "up".into(),
+                inline: Some(data),
+                replace: true,
+            })
+            .await
+            .unwrap_err();
+        invalid(e, "feature dimension mismatch");
+
+        // 5 MiB of padding in one request: over the 4 MiB limit.
+        let big = vec![Candidate {
+            scene: "a".repeat(5 << 20),
+            superpoints: vec![1, 2, 3],
+        }];
+        invalid(
+            c.score(&big).await.unwrap_err(),
+            "exceeds the limit of 4194304 bytes",
+        );
+
+        // Still serving, and the errors left the bank alone.
+        let ok = c.score(&cands("a", &[common::object(1)])).await.unwrap();
+        assert!(ok[0].success, "{address}");
+        let bank = c.get_bank("a").await.unwrap();
+        assert_eq!(bank.entries.len(), 1, "{address}");
+        c.reset_bank(None).await.unwrap();
+    }
+    // A valid inline upload works (and computes the adjacency when it is left out).
+    let mut c = common::server::connect(&t.grpc).await;
+    let mut data = scene_data(&common::scene("up", true));
+    data.adj_offset = Default::default();
+    data.adj_id = Default::default();
+    let info = c
+        .load_scene(pb::LoadSceneRequest {
+            scene_id: "up".into(),
+            inline: Some(data),
+            replace: true,
+        })
+        .await
+        .unwrap();
+    assert_eq!(info.source, "inline");
+    assert!(info.num_edges > 0, "adjacency computed from the points");
+    t.server.shutdown().await.unwrap();
+}
