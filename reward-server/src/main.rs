@@ -30,7 +30,14 @@ struct Args {
     /// Prometheus endpoint, e.g. 127.0.0.1:9100 (serves /metrics).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
-    /// How the rewards combine; `or` and `and` and `geometric-only` need a centre field.
+    /// Centre-field checkpoint (safetensors written by the centre-field trainer) for the
+    /// geometric reward.
+    #[arg(long)]
+    center_field: Option<PathBuf>,
+    /// Run the centre field on CUDA device N instead of the CPU.
+    #[arg(long)]
+    cuda: Option<usize>,
+    /// How the rewards combine; `or`, `and` and `geometric-only` need --center-field.
     #[arg(long, value_enum, default_value_t = Rule::Or)]
     rule: Rule,
     /// Cut-cost variant: the released code (`official`) or the paper.
@@ -148,7 +155,16 @@ async fn main() -> anyhow::Result<()> {
         .map(|s| s.parse::<Listen>())
         .collect::<Result<Vec<_>, _>>()?;
     let config = scoring_config(&args)?;
-    let core = Arc::new(ScoringCore::new(config).context("starting the scoring core")?);
+    let core = match &args.center_field {
+        Some(path) => {
+            let device = args.cuda.map_or(tch::Device::Cpu, tch::Device::Cuda);
+            let cf = foundobj_models::center_field::CenterField::load(path, device)
+                .with_context(|| format!("loading the centre field {}", path.display()))?;
+            ScoringCore::with_center_field(config, cf)
+        }
+        None => ScoringCore::new(config),
+    };
+    let core = Arc::new(core.context("starting the scoring core")?);
     let dataset = match &args.dataset {
         Some(dir) => {
             Some(Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?)

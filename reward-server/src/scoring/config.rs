@@ -3,6 +3,7 @@
 
 use foundobj_core::cutcost::CutCostConfig;
 use foundobj_core::superpoint_stats::PossibleFilter;
+use foundobj_models::center_field::VerifyParams;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -114,6 +115,9 @@ pub struct ScoringConfig {
     pub failure_reward: f32,
     /// The eligibility gates.
     pub eligibility: EligibilityConfig,
+    /// The geometric reward's verification thresholds (gate 50 points over 0.1, DBSCAN eps
+    /// 0.05, min_samples max(0.3·n, 50)) and the centre field's forward batch.
+    pub verify: VerifyParams,
     /// The semantic reward: affinity, cost and bank (official variant).
     pub cut_cost: CutCostConfig,
     /// Store successful semantic candidates in the scene's bank (official variant; the
@@ -130,6 +134,7 @@ impl Default for ScoringConfig {
             success_reward: 10.0,
             failure_reward: -1.0,
             eligibility: EligibilityConfig::default(),
+            verify: VerifyParams::default(),
             cut_cost: CutCostConfig::default(),
             update_banks: true,
             max_candidate_superpoints: 65_536,

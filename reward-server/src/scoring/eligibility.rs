@@ -102,3 +102,18 @@ pub(crate) fn check(
         center_field_eligible: eligible && voxels < config.center_field_max_voxels_exclusive,
     }
 }
+
+/// Metric coordinates (grid index × voxel) of the candidate's possible voxels: the points
+/// the centre field verifies (it normalises them itself).
+pub(crate) fn voxel_points(
+    scene: &LoadedScene,
+    superpoints: &[u32],
+    config: &EligibilityConfig,
+) -> Vec<[f32; 3]> {
+    superpoints
+        .iter()
+        .filter(|&&s| scene.possible[s as usize])
+        .flat_map(|&s| scene.voxels(s))
+        .map(|v| std::array::from_fn(|a| v[a] as f32 * config.voxel))
+        .collect()
+}

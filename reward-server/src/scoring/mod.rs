@@ -14,7 +14,7 @@
 //!   candidate is recorded with the reference's pseudo-label score, `10·(1−cost)·s3d` when both
 //!   rewards fired, `1−cost` otherwise), not once per training iteration.
 //! * A rule that needs a path the core cannot run is refused when the core is built, never
-//!   silently degraded: the geometric path needs a centre field, and a candidate of a scene
+//!   silently degraded: the geometric path needs a centre field ([`ScoringCore::with_center_field`]), and a candidate of a scene
 //!   without features is refused (`InvalidArgument`) when the rule needs the semantic path.
 
 mod config;
@@ -26,6 +26,7 @@ use std::sync::{Arc, Mutex, RwLock};
 
 use foundobj_core::Scene;
 use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
+use foundobj_models::center_field::CenterField;
 use serde::{Deserialize, Serialize};
 
 pub use config::{EligibilityConfig, RewardRule, ScoringConfig};
@@ -99,15 +100,36 @@ pub struct ScoreResult {
 }
 
 /// The scoring core (see the module documentation).
-#[derive(Debug)]
 pub struct ScoringCore {
     config: ScoringConfig,
+    /// The centre field (libtorch tensors are `Send` but not `Sync`: one forward at a time).
+    center_field: Option<Mutex<CenterField>>,
     scenes: RwLock<HashMap<String, Arc<LoadedScene>>>,
     /// Bank snapshots of scenes not loaded yet; applied when the scene loads.
     pending_banks: Mutex<BTreeMap<String, BankSnapshot>>,
 }
 
+impl std::fmt::Debug for ScoringCore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ScoringCore")
+            .field("config", &self.config)
+            .field("center_field", &self.center_field.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
 impl ScoringCore {
+    /// A core with a centre field for the geometric path (any rule).
+    pub fn with_center_field(config: ScoringConfig, center_field: CenterField) -> Result<Self> {
+        config.validate()?;
+        Ok(ScoringCore {
+            config,
+            center_field: Some(Mutex::new(center_field)),
+            scenes: RwLock::new(HashMap::new()),
+            pending_banks: Mutex::new(BTreeMap::new()),
+        })
+    }
+
     /// A core without a centre field. Errors if `config` is invalid or its rule needs the
     /// geometric path.
     pub fn new(config: ScoringConfig) -> Result<Self> {
@@ -121,6 +143,7 @@ impl ScoringCore {
         }
         Ok(ScoringCore {
             config,
+            center_field: None,
             scenes: RwLock::new(HashMap::new()),
             pending_banks: Mutex::new(BTreeMap::new()),
         })
@@ -244,29 +267,117 @@ impl ScoringCore {
     }
 
     /// Scores candidates in order; each gets its own result (an invalid candidate gets the
-    /// error [`ScoringCore::check`] would give and changes nothing).
+    /// error [`ScoringCore::check`] would give and changes nothing). The geometric path runs
+    /// on all eligible candidates of the call in one batched verification.
     pub fn score(&self, candidates: &[Candidate]) -> Vec<Result<ScoreResult>> {
-        candidates
+        let prepared: Vec<Result<(Arc<LoadedScene>, Eligibility)>> = candidates
             .iter()
             .map(|c| {
                 let scene = self.scene(&c.scene)?;
                 self.check_one(&scene, c)?;
-                self.score_checked(&scene, c)
+                let e = eligibility::check(&scene, &c.superpoints, &self.config.eligibility);
+                Ok((scene, e))
+            })
+            .collect();
+        let geometric = self.geometric(candidates, &prepared);
+        prepared
+            .into_iter()
+            .zip(geometric)
+            .zip(candidates)
+            .map(|((p, g), c)| {
+                let (scene, eligibility) = p?;
+                self.finish(&scene, c, eligibility, g?)
             })
             .collect()
     }
 
-    fn score_checked(&self, scene: &LoadedScene, c: &Candidate) -> Result<ScoreResult> {
-        let eligibility = eligibility::check(scene, &c.superpoints, &self.config.eligibility);
+    /// The geometric path for every prepared candidate (`None` = did not run).
+    fn geometric(
+        &self,
+        candidates: &[Candidate],
+        prepared: &[Result<(Arc<LoadedScene>, Eligibility)>],
+    ) -> Vec<Result<Option<GeometricEvidence>>> {
+        let mut out: Vec<Result<Option<GeometricEvidence>>> =
+            prepared.iter().map(|_| Ok(None)).collect();
+        let Some(cf) = self.center_field.as_ref() else {
+            return out;
+        };
+        if !self.config.rule.uses_geometric() {
+            return out;
+        }
+        let mut run = Vec::new();
+        let mut points = Vec::new();
+        for (i, p) in prepared.iter().enumerate() {
+            let Ok((scene, e)) = p else { continue };
+            if !e.eligible {
+                continue;
+            }
+            if !e.center_field_eligible {
+                out[i] = Ok(Some(GeometricEvidence {
+                    pass: false,
+                    dominant_fraction: 0.0,
+                    clusters: 0,
+                    points: e.voxels,
+                    skipped: Some(format!(
+                        "{} voxels: the centre field takes fewer than {}",
+                        e.voxels, self.config.eligibility.center_field_max_voxels_exclusive
+                    )),
+                }));
+                continue;
+            }
+            run.push(i);
+            points.push(eligibility::voxel_points(
+                scene,
+                &candidates[i].superpoints,
+                &self.config.eligibility,
+            ));
+        }
+        if run.is_empty() {
+            return out;
+        }
+        let sets: Vec<&[[f32; 3]]> = points.iter().map(Vec::as_slice).collect();
+        let verified = cf
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .verify_batch_with(&sets, &self.config.verify);
+        match verified {
+            Ok(vs) => {
+                for (&i, v) in run.iter().zip(vs) {
+                    out[i] = Ok(Some(GeometricEvidence {
+                        pass: v.pass,
+                        dominant_fraction: v.fraction,
+                        clusters: v.clusters as u32,
+                        points: v.points as u32,
+                        skipped: None,
+                    }));
+                }
+            }
+            Err(e) => {
+                for &i in &run {
+                    out[i] = Err(Error::Internal(format!("centre field: {e}")));
+                }
+            }
+        }
+        out
+    }
+
+    fn finish(
+        &self,
+        scene: &LoadedScene,
+        c: &Candidate,
+        eligibility: Eligibility,
+        geometric: Option<GeometricEvidence>,
+    ) -> Result<ScoreResult> {
         let semantic = if eligibility.eligible && self.config.rule.uses_semantic() {
-            Some(self.semantic(scene, &c.superpoints, None)?)
+            let g = geometric.as_ref().map(|g| (g.pass, g.dominant_fraction));
+            Some(self.semantic(scene, &c.superpoints, g)?)
         } else {
             None
         };
-        let success = self
-            .config
-            .rule
-            .combine(None, semantic.as_ref().map(|s| s.pass));
+        let success = self.config.rule.combine(
+            geometric.as_ref().map(|g| g.pass),
+            semantic.as_ref().map(|s| s.pass),
+        );
         Ok(ScoreResult {
             reward: if success {
                 self.config.success_reward
@@ -276,7 +387,7 @@ impl ScoringCore {
             success,
             evidence: Evidence {
                 eligibility,
-                geometric: None,
+                geometric,
                 semantic,
             },
         })

@@ -31,12 +31,23 @@ pub async fn start(
     limits: Limits,
     snapshot: Option<&Path>,
 ) -> TestServer {
-    let core = Arc::new(ScoringCore::new(config).unwrap());
+    let core = ScoringCore::new(config).unwrap();
+    start_core(tag, core, dataset, limits, BatchConfig::default(), snapshot).await
+}
+
+pub async fn start_core(
+    tag: &str,
+    core: ScoringCore,
+    dataset: Option<Dataset>,
+    limits: Limits,
+    batch: BatchConfig,
+    snapshot: Option<&Path>,
+) -> TestServer {
     let handler = Arc::new(
         RewardHandler::new(
-            core,
+            Arc::new(core),
             dataset,
-            BatchConfig::default(),
+            batch,
             limits,
             Arc::new(Metrics::new().unwrap()),
         )
