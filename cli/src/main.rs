@@ -30,6 +30,11 @@ enum Command {
     Eval(commands::eval::Args),
     /// DBSCAN (scikit-learn semantics) of a point file, for inspection.
     Dbscan(commands::dbscan::Args),
+    /// Ask a reward server whether a superpoint set is an object, and why.
+    Score(commands::score::Args),
+    /// Whole-system benchmarks (`bench reward --transport shm|grpc`).
+    #[command(subcommand)]
+    Bench(commands::bench::Command),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +53,7 @@ fn main() -> anyhow::Result<()> {
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
+        Command::Score(args) => commands::score::run(args),
+        Command::Bench(command) => commands::bench::run(command),
     }
 }

@@ -148,7 +148,6 @@ async fn terminated() -> anyhow::Result<()> {
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     init_tracing(args.log_format);
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
     let listen = args
         .listen
         .iter()

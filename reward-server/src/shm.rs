@@ -74,6 +74,9 @@ fn service_name(name: &str) -> Result<ServiceName> {
 }
 
 fn node() -> Result<Node<Svc>> {
+    // iceoryx2 warns on every start that it found no config file (the defaults are meant);
+    // keep its log to errors unless IOX2_LOG_LEVEL asks for more.
+    set_log_level_from_env_or(LogLevel::Error);
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()

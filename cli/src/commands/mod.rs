@@ -1,9 +1,11 @@
 //! One module per subcommand; each has `Args` (clap) and `run`.
 
 pub mod baseline;
+pub mod bench;
 pub mod dbscan;
 pub mod eval;
 pub mod inspect;
 pub mod prepare;
+pub mod score;
 pub mod superpoints;
 pub mod synth;

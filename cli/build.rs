@@ -1,0 +1,8 @@
+//! Gives the foundobj binary and its test executables an rpath to libtorch (reward-server's
+//! centre field links it), so they run with an empty environment.
+fn main() {
+    println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
+    if let Ok(dir) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+}
