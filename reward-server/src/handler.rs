@@ -155,7 +155,7 @@ impl RewardHandler {
         if id.is_empty() {
             return Err(Error::invalid("LoadScene: scene_id is empty"));
         }
-        if !r.replace && r.inline.is_none() && self.core.is_loaded(&id) {
+        if !r.replace && self.core.is_loaded(&id) {
             return Ok(pb::LoadSceneResponse {
                 scene: Some(convert::scene_info(&self.core.scene_info(&id)?)),
             });
