@@ -137,7 +137,7 @@ impl ScoringCore {
         if config.rule.uses_geometric() {
             return Err(Error::FailedPrecondition(format!(
                 "reward rule {:?} needs the geometric path, which needs a centre field \
-                 (pass one, or use the semantic-only rule)",
+                 (reward-server --center-field CKPT), or use the semantic-only rule",
                 config.rule
             )));
         }
