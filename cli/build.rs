@@ -1,5 +1,5 @@
-//! Gives the `foundobj` binary an rpath to libtorch (the centre-field commands link it), so it
-//! runs with an empty environment.
+//! Gives the `foundobj` binary and its test executables an rpath to libtorch (the centre-field
+//! and reward commands link it), so they run with an empty environment.
 fn main() {
     println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
     if let Ok(dir) = std::env::var("DEP_TCH_LIBTORCH_LIB") {

@@ -36,6 +36,11 @@ enum Command {
     CenterField(commands::center_field::Command),
     /// Train the centre-field network on `synth objects` samples.
     TrainCenterField(Box<commands::train_center_field::Args>),
+    /// Ask a reward server whether a superpoint set is an object, and why.
+    Score(commands::score::Args),
+    /// Whole-system benchmarks (`bench reward --transport shm|grpc`).
+    #[command(subcommand)]
+    Bench(commands::bench::Command),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -56,5 +61,7 @@ fn main() -> anyhow::Result<()> {
         Command::Dbscan(args) => commands::dbscan::run(args),
         Command::CenterField(command) => commands::center_field::run(command),
         Command::TrainCenterField(args) => commands::train_center_field::run(*args),
+        Command::Score(args) => commands::score::run(args),
+        Command::Bench(command) => commands::bench::run(command),
     }
 }

@@ -2,10 +2,12 @@
 
 pub mod baseline;
 pub mod center_field;
+pub mod bench;
 pub mod dbscan;
 pub mod eval;
 pub mod inspect;
 pub mod prepare;
+pub mod score;
 pub mod superpoints;
 pub mod synth;
 pub mod train_center_field;
