@@ -124,6 +124,12 @@ impl Dataset {
         &self.manifest
     }
 
+    /// The manifest, for changing it (the feature dimension after a feature projection, for
+    /// example); takes effect on disk with [`Dataset::save_manifest`], which checks it.
+    pub fn manifest_mut(&mut self) -> &mut DatasetManifest {
+        &mut self.manifest
+    }
+
     /// Every scene of every split, sorted, without duplicates.
     pub fn scene_names(&self) -> Vec<String> {
         let mut names: Vec<String> = self.manifest.splits.values().flatten().cloned().collect();

@@ -9,6 +9,7 @@ pub mod dbscan;
 pub mod error;
 pub mod eval;
 pub mod export;
+pub mod features;
 pub mod gt;
 pub mod import;
 pub mod mesh;
