@@ -3,4 +3,6 @@
 pub mod attention;
 pub mod center_field;
 pub mod device;
+pub mod extractor;
+pub mod feature_projection;
 pub mod policy;

@@ -16,6 +16,7 @@ pub mod frames;
 pub mod image_io;
 pub mod projection;
 pub mod record;
+pub mod render;
 
 pub use camera::{Intrinsics, Pose};
 pub use frames::{FrameFiles, FramesLayout, SceneFrames};
