@@ -30,6 +30,9 @@ enum Command {
     Eval(commands::eval::Args),
     /// DBSCAN (scikit-learn semantics) of a point file, for inspection.
     Dbscan(commands::dbscan::Args),
+    /// Semantic features: `features project` projects a 2-D model's features of RGB-D frames.
+    #[command(subcommand)]
+    Features(commands::features::Command),
     /// Train the centre-field network on `synth objects` samples.
     TrainCenterField(Box<commands::train_center_field::Args>),
 }
@@ -50,6 +53,7 @@ fn main() -> anyhow::Result<()> {
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
+        Command::Features(command) => commands::features::run(command),
         Command::TrainCenterField(args) => commands::train_center_field::run(*args),
     }
 }

@@ -3,6 +3,7 @@
 pub mod baseline;
 pub mod dbscan;
 pub mod eval;
+pub mod features;
 pub mod inspect;
 pub mod prepare;
 pub mod superpoints;

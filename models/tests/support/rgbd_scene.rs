@@ -1,6 +1,8 @@
 //! A small synthetic scene with rendered RGB-D frames from known poses: a wall with a box in
-//! front of it, seen by three cameras. The box occludes part of the wall from camera 0; the
-//! box's back face is seen by no camera. Shared by the projection test and benchmark.
+//! front of it, seen by three cameras. The box occludes part of the wall from camera 0; a
+//! floor patch behind the cameras is seen by none. Shared by the projection tests and bench.
+// Included (`#[path]`) by several test and bench targets; each uses a part of it.
+#![allow(dead_code)]
 
 use std::path::Path;
 
