@@ -54,7 +54,10 @@ fn project_writes_features_and_resumes() {
         String::from_utf8(out.stdout).unwrap()
     };
     let first = run();
-    assert!(first.contains("1 scene(s) projected, 0 already done, 1 without features"), "{first}");
+    assert!(
+        first.contains("1 scene(s) projected, 0 already done, 1 without features"),
+        "{first}"
+    );
 
     let dataset = Dataset::open(&root).unwrap();
     assert_eq!(dataset.manifest().feature_dim, 6);
@@ -65,13 +68,28 @@ fn project_writes_features_and_resumes() {
     let hidden = rgbd_scene::HIDDEN_SUPERPOINT as usize;
     assert!(f.row(hidden).iter().all(|&x| x == 0.0));
     for sp in (0..6).filter(|&sp| sp != hidden) {
-        assert!(f.row(sp).iter().any(|&x| x != 0.0), "superpoint {sp} has no feature");
+        assert!(
+            f.row(sp).iter().any(|&x| x != 0.0),
+            "superpoint {sp} has no feature"
+        );
     }
     let record = read_record(&root, "scene0000_00").unwrap().unwrap();
-    assert_eq!(record.unobserved_superpoints, vec![rgbd_scene::HIDDEN_SUPERPOINT]);
+    assert_eq!(
+        record.unobserved_superpoints,
+        vec![rgbd_scene::HIDDEN_SUPERPOINT]
+    );
     assert_eq!(record.feature_dim, 6);
-    assert!(dataset.load_scene("scene0001_00").unwrap().sp_feature.is_none());
+    assert!(
+        dataset
+            .load_scene("scene0001_00")
+            .unwrap()
+            .sp_feature
+            .is_none()
+    );
 
     let second = run();
-    assert!(second.contains("0 scene(s) projected, 1 already done"), "{second}");
+    assert!(
+        second.contains("0 scene(s) projected, 1 already done"),
+        "{second}"
+    );
 }

@@ -187,23 +187,16 @@ pub fn project_scene(
             // [h·w, C] rows of this frame's map.
             let rows = maps.get(b as i64).reshape([c as i64, -1]).transpose(0, 1);
             let grid = (img.width, img.height);
-            let targets: [(Option<&Tensor>, &dyn Fn(u32) -> u32); 2] = [
-                (Some(&sp_sum), &|p| scene.superpoint[p as usize]),
-                (point_sum.as_ref(), &|p| p),
-            ];
-            for (sum, target) in targets {
-                let Some(sum) = sum else { continue };
-                let mut pairs: HashMap<u64, f32> = HashMap::with_capacity(hits.len() * 4);
-                for h in hits {
-                    let w = inv_views[h.point as usize];
-                    let t = (target(h.point) as u64) << 32;
-                    for (cell, tw) in bicubic_taps(h.u, h.v, grid, (mw, mh)) {
-                        if tw != 0.0 {
-                            *pairs.entry(t | cell as u64).or_insert(0.0) += tw * w;
-                        }
-                    }
-                }
-                accumulate(sum, &rows, pairs, device);
+            let frame = FrameSamples {
+                rows: &rows,
+                hits,
+                inv_views: &inv_views,
+                grid,
+                map: (mw, mh),
+            };
+            frame.add_to(&sp_sum, |p| scene.superpoint[p as usize], device);
+            if let Some(sum) = &point_sum {
+                frame.add_to(sum, |p| p, device);
             }
             progress(1);
         }
@@ -240,28 +233,53 @@ pub fn project_scene(
     })
 }
 
-/// `sum[target] += weight · rows[cell]` for every `(target << 32 | cell) → weight` pair.
-fn accumulate(sum: &Tensor, rows: &Tensor, pairs: HashMap<u64, f32>, device: Device) {
-    if pairs.is_empty() {
-        return;
+/// One frame's contribution: its feature map rows and the points visible in it.
+struct FrameSamples<'a> {
+    /// `[h·w, C]` rows of the frame's feature map.
+    rows: &'a Tensor,
+    hits: &'a [Hit],
+    inv_views: &'a [f32],
+    /// Colour image `(width, height)`.
+    grid: (u32, u32),
+    /// Feature map `(width, height)`.
+    map: (u32, u32),
+}
+
+impl FrameSamples<'_> {
+    /// `sum[target(p)] += Σ_taps weight / views(p) · rows[cell]` over the frame's hits, with
+    /// equal `(target, cell)` pairs merged first, in one gather and one `index_add_`.
+    fn add_to(&self, sum: &Tensor, target: impl Fn(u32) -> u32, device: Device) {
+        let mut pairs: HashMap<u64, f32> = HashMap::with_capacity(self.hits.len() * 4);
+        for h in self.hits {
+            let w = self.inv_views[h.point as usize];
+            let t = (target(h.point) as u64) << 32;
+            for (cell, tw) in bicubic_taps(h.u, h.v, self.grid, self.map) {
+                if tw != 0.0 {
+                    *pairs.entry(t | cell as u64).or_insert(0.0) += tw * w;
+                }
+            }
+        }
+        if pairs.is_empty() {
+            return;
+        }
+        // Sorted, so that the sums (and the scene files) do not depend on hash order.
+        let mut pairs: Vec<(u64, f32)> = pairs.into_iter().collect();
+        pairs.sort_unstable_by_key(|p| p.0);
+        let mut dst = Vec::with_capacity(pairs.len());
+        let mut src = Vec::with_capacity(pairs.len());
+        let mut weight = Vec::with_capacity(pairs.len());
+        for (key, w) in pairs {
+            dst.push((key >> 32) as i64);
+            src.push((key & 0xffff_ffff) as i64);
+            weight.push(w);
+        }
+        let src = Tensor::from_slice(&src).to_device(device);
+        let dst = Tensor::from_slice(&dst).to_device(device);
+        let weight = Tensor::from_slice(&weight).to_device(device).unsqueeze(1);
+        let gathered = self.rows.index_select(0, &src) * weight;
+        let mut sum = sum.shallow_clone();
+        let _ = sum.index_add_(0, &dst, &gathered);
     }
-    // Sorted, so that the sums (and the scene files) do not depend on hash order.
-    let mut pairs: Vec<(u64, f32)> = pairs.into_iter().collect();
-    pairs.sort_unstable_by_key(|p| p.0);
-    let mut dst = Vec::with_capacity(pairs.len());
-    let mut src = Vec::with_capacity(pairs.len());
-    let mut weight = Vec::with_capacity(pairs.len());
-    for (key, w) in pairs {
-        dst.push((key >> 32) as i64);
-        src.push((key & 0xffff_ffff) as i64);
-        weight.push(w);
-    }
-    let src = Tensor::from_slice(&src).to_device(device);
-    let dst = Tensor::from_slice(&dst).to_device(device);
-    let weight = Tensor::from_slice(&weight).to_device(device).unsqueeze(1);
-    let gathered = rows.index_select(0, &src) * weight;
-    let mut sum = sum.shallow_clone();
-    let _ = sum.index_add_(0, &dst, &gathered);
 }
 
 fn to_vec(t: &Tensor) -> Vec<f32> {

@@ -163,7 +163,7 @@ fn projection_follows_visibility_and_averages_observed_points() {
     let pf = out.point_feature.as_ref().unwrap();
     let (mut checked, mut occluded_elsewhere_seen) = (0, 0);
     let mut seen_in: Vec<Vec<(usize, u32, u32)>> = vec![Vec::new(); n];
-    for p in 0..n {
+    for (p, seen_p) in seen_in.iter_mut().enumerate() {
         let seen: Vec<Seen> = (0..3).map(|f| classify(&s, p, f)).collect();
         if seen.contains(&Seen::Ambiguous) {
             continue;
@@ -172,7 +172,7 @@ fn projection_follows_visibility_and_averages_observed_points() {
         let mut expected = vec![0f64; c];
         for (f, sn) in seen.iter().enumerate() {
             if let Seen::Visible { u, v } = *sn {
-                seen_in[p].push((f, u, v));
+                seen_p.push((f, u, v));
                 let rgb = &s.frames[f].2.color.data[((v * size.0 + u) * 3) as usize..][..3];
                 for (e, x) in expected.iter_mut().zip([
                     rgb[0] as f64 / 255.0,
@@ -185,7 +185,7 @@ fn projection_follows_visibility_and_averages_observed_points() {
                 }
             }
         }
-        let views = seen_in[p].len();
+        let views = seen_p.len();
         assert_eq!(out.point_views[p] as usize, views, "point {p}: {seen:?}");
         if views > 0 && seen[0] == Seen::NotVisible && s.owner[p] == 0 {
             occluded_elsewhere_seen += 1;
@@ -264,17 +264,17 @@ fn projection_follows_visibility_and_averages_observed_points() {
         .collect();
     let pf2 = out2.point_feature.as_ref().unwrap();
     let mut compared = 0;
-    for p in 0..n {
-        if seen_in[p].is_empty() {
+    for (p, seen_p) in seen_in.iter().enumerate() {
+        if seen_p.is_empty() {
             continue;
         }
         compared += 1;
         for j in 0..c {
-            let e: f64 = seen_in[p]
+            let e: f64 = seen_p
                 .iter()
                 .map(|&(f, u, v)| up[f].double_value(&[0, j as i64, v as i64, u as i64]))
                 .sum::<f64>()
-                / seen_in[p].len() as f64;
+                / seen_p.len() as f64;
             let got = pf2.row(p)[j] as f64;
             assert!(
                 (got - e).abs() < 1e-4,

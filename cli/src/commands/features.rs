@@ -1,7 +1,7 @@
 //! `foundobj features project`: semantic superpoint features from posed RGB-D frames
 //! (REFERENCE §1.4), written as `sp_feature` into every scene file and as `feature_dim` into
 //! `dataset.toml`. Resumable per scene: a scene whose record (`features/<scene>.json`) names
-//! the same extractor and settings is skipped.
+//! the same extractor and projection settings is skipped.
 
 use std::path::PathBuf;
 
@@ -69,6 +69,9 @@ pub struct ProjectArgs {
     /// Depth PNG units per metre.
     #[arg(long, default_value_t = ProjectionConfig::default().depth_scale)]
     pub depth_scale: f32,
+    /// Use every N-th frame of each scene (in frame order).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub frame_step: u32,
     /// Redo scenes that already have a record from the same extractor.
     #[arg(long)]
     pub force: bool,
@@ -80,7 +83,9 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         .ok_or_else(|| format!("{s:?}: expected WIDTHxHEIGHT"))?;
     match (w.parse(), h.parse()) {
         (Ok(w), Ok(h)) if w > 0 && h > 0 => Ok((w, h)),
-        _ => Err(format!("{s:?}: expected WIDTHxHEIGHT with positive integers")),
+        _ => Err(format!(
+            "{s:?}: expected WIDTHxHEIGHT with positive integers"
+        )),
     }
 }
 
@@ -105,7 +110,12 @@ fn project(args: ProjectArgs) -> anyhow::Result<()> {
         Extractor::torchscript(&PathBuf::from(&args.extractor), preprocess, device)?
     };
     let dim = extractor.feature_dim();
-    tracing::info!(extractor = extractor.describe(), dim, ?device, "extractor ready");
+    tracing::info!(
+        extractor = extractor.describe(),
+        dim,
+        ?device,
+        "extractor ready"
+    );
     let options = ProjectOptions {
         projection: ProjectionConfig {
             border_px: args.border,
@@ -117,10 +127,27 @@ fn project(args: ProjectArgs) -> anyhow::Result<()> {
         point_features: false,
     };
 
+    // What a scene's record must match to be skipped on a rerun.
+    let settings = format!(
+        "{}; frame step {}, border {} px, depth tolerance {}, depth scale {}",
+        extractor.describe(),
+        args.frame_step,
+        args.border,
+        args.depth_tolerance,
+        args.depth_scale
+    );
     let scenes = dataset.scene_names();
     let mut located = Vec::new();
     for scene in &scenes {
-        let frames = SceneFrames::locate(&args.frames, scene, args.scans.as_deref())?;
+        let mut frames = SceneFrames::locate(&args.frames, scene, args.scans.as_deref())?;
+        if let Some(f) = &mut frames {
+            f.frames = f
+                .frames
+                .iter()
+                .step_by(args.frame_step as usize)
+                .cloned()
+                .collect();
+        }
         located.push((scene.clone(), frames));
     }
     let total: u64 = located
@@ -129,8 +156,10 @@ fn project(args: ProjectArgs) -> anyhow::Result<()> {
         .map(|f| f.frames.len() as u64)
         .sum();
     let bar = ProgressBar::new(total).with_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {elapsed} eta {eta} {msg}")
-            .expect("a valid template"),
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} frames {elapsed} eta {eta} {msg}",
+        )
+        .expect("a valid template"),
     );
     bar.set_prefix("features");
     let (mut done, mut skipped, mut without) = (0usize, 0usize, Vec::new());
@@ -146,7 +175,7 @@ fn project(args: ProjectArgs) -> anyhow::Result<()> {
         };
         if !args.force
             && let Some(record) = read_record(dataset.root(), &scene)?
-            && record.extractor == extractor.describe()
+            && record.extractor == settings
             && (record.points_observed == 0
                 || read_scene(&path)?.sp_feature.is_some_and(|f| f.dim == dim))
         {
@@ -161,7 +190,7 @@ fn project(args: ProjectArgs) -> anyhow::Result<()> {
         let mut s = read_scene(&path)?;
         let out = project_scene(&s, &frames, &extractor, &options, &|n| bar.inc(n))
             .with_context(|| format!("scene {scene}"))?;
-        let record = out.record(extractor.describe());
+        let record = out.record(&settings);
         if record.points_observed == 0 {
             tracing::warn!(%scene, "no point is visible in any frame: the scene gets no features");
             s.sp_feature = None;

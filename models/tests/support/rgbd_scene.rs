@@ -33,6 +33,9 @@ pub struct RgbdScene {
     pub caster: RayCaster,
 }
 
+/// A parallelogram face: origin, two edges, owner.
+type Face = ([f32; 3], [f32; 3], [f32; 3], u32);
+
 fn quad(o: [f32; 3], a: [f32; 3], b: [f32; 3]) -> [[[f32; 3]; 3]; 2] {
     let p = |s: f32, t: f32| std::array::from_fn(|i| o[i] + s * a[i] + t * b[i]);
     [
@@ -43,9 +46,8 @@ fn quad(o: [f32; 3], a: [f32; 3], b: [f32; 3]) -> [[[f32; 3]; 3]; 2] {
 
 /// Builds the scene with points every `spacing` metres on each face and `size` frames.
 pub fn build(spacing: f32, size: (u32, u32)) -> RgbdScene {
-    // (origin, edge a, edge b, owner, superpoint rule)
     let (x0, x1, y0, y1, z0, z1) = (-0.3f32, 0.3, 0.8, 1.6, 0.4, 1.0);
-    let faces: Vec<([f32; 3], [f32; 3], [f32; 3], u32)> = vec![
+    let faces: Vec<Face> = vec![
         ([-1.5, 2.0, 0.0], [3.0, 0.0, 0.0], [0.0, 0.0, 1.5], 0), // wall
         ([x0, y0, z0], [x1 - x0, 0.0, 0.0], [0.0, 0.0, z1 - z0], 1), // box front
         ([x0, y1, z0], [x1 - x0, 0.0, 0.0], [0.0, 0.0, z1 - z0], 2), // box back
