@@ -34,6 +34,9 @@ enum Command {
     /// rates per sample kind.
     #[command(subcommand)]
     CenterField(commands::center_field::Command),
+    /// Semantic features: `features project` projects a 2-D model's features of RGB-D frames.
+    #[command(subcommand)]
+    Features(commands::features::Command),
     /// Train the centre-field network on `synth objects` samples.
     TrainCenterField(Box<commands::train_center_field::Args>),
     /// Ask a reward server whether a superpoint set is an object, and why.
@@ -60,6 +63,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
         Command::CenterField(command) => commands::center_field::run(command),
+        Command::Features(command) => commands::features::run(command),
         Command::TrainCenterField(args) => commands::train_center_field::run(*args),
         Command::Score(args) => commands::score::run(args),
         Command::Bench(command) => commands::bench::run(command),

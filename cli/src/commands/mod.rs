@@ -5,6 +5,7 @@ pub mod center_field;
 pub mod bench;
 pub mod dbscan;
 pub mod eval;
+pub mod features;
 pub mod inspect;
 pub mod prepare;
 pub mod score;
