@@ -43,7 +43,7 @@ impl Default for PrepareConfig {
             voxel: 0.02,
             filter: PossibleFilter::agent(),
             colour_mean: [0.477_931_26, 0.430_325_75, 0.374_959_9],
-            colour_std: [0.283_447_55, 0.275_661_58, 0.270_189_7],
+            colour_std: [0.283_447_55, 0.275_661_6, 0.270_189_7],
             max_voxels_per_superpoint: 64,
             augment: AugmentConfig::default(),
         }
@@ -87,7 +87,7 @@ impl PreparedScene {
                 scene.name
             )));
         }
-        if !(config.voxel > 0.0) {
+        if config.voxel.is_nan() || config.voxel <= 0.0 {
             return Err(ActorError::Invalid(format!(
                 "prepare: voxel edge {} must be positive",
                 config.voxel
@@ -184,10 +184,10 @@ impl PreparedScene {
             for r in chosen {
                 let r = r as usize;
                 let rgb = scene.rgb[r];
-                for a in 0..3 {
-                    voxel_features.push(
-                        (rgb[a] as f32 / 255.0 - config.colour_mean[a]) / config.colour_std[a],
-                    );
+                for ((&c, &mean), &std) in
+                    rgb.iter().zip(&config.colour_mean).zip(&config.colour_std)
+                {
+                    voxel_features.push((c as f32 / 255.0 - mean) / std);
                 }
                 voxel_features.extend_from_slice(&shifted[r]);
                 voxel_features.extend_from_slice(&augmentation.apply_normal(scene.normal[r]));

@@ -14,6 +14,8 @@ pub struct Candidate {
 /// The scorer's verdict on one candidate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RewardVerdict {
+    /// Whether the scorer's rule accepted the region (OR of the two tests in the reference).
+    pub success: bool,
     /// The semantic (cut cost) test passed.
     pub semantic_ok: bool,
     /// The geometric (centre field) test passed.
@@ -26,14 +28,18 @@ pub struct RewardVerdict {
 }
 
 impl RewardVerdict {
-    /// Either test passed (REFERENCE §4.4: the higher reward is kept).
+    /// Whether the region was accepted.
     pub fn success(&self) -> bool {
-        self.semantic_ok || self.geometric_ok
+        self.success
     }
 
     /// The pseudo-label score of a successful region (REFERENCE §2.8): both tests →
-    /// `10·(1−cost)·s3d`, semantic only → `1−cost`, geometric only → `s3d`; `None` on failure.
+    /// `10·(1−cost)·s3d`, semantic only → `1−cost`, geometric only → `s3d`; `None` when the
+    /// region was not accepted.
     pub fn pseudo_score(&self) -> Option<f64> {
+        if !self.success {
+            return None;
+        }
         match (self.semantic_ok, self.geometric_ok) {
             (true, true) => Some(10.0 * (1.0 - self.cost) * self.s3d),
             (true, false) => Some(1.0 - self.cost),

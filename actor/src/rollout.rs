@@ -342,6 +342,11 @@ fn rollout_inner(
     batch.successes = trajectories.iter().filter(|t| t.success()).count();
     batch.mean_length =
         trajectories.iter().map(|t| t.len()).sum::<usize>() as f64 / trajectories.len() as f64;
+    batch.mean_return = trajectories
+        .iter()
+        .map(|t| t.rewards.iter().map(|&r| r as f64).sum::<f64>())
+        .sum::<f64>()
+        / trajectories.len() as f64;
     let mut remaining = trajectories.len();
     for t in trajectories {
         if remaining > config.min_kept

@@ -92,4 +92,6 @@ pub struct RolloutBatch {
     pub successes: usize,
     /// Mean length of the sampled trajectories (before dropping).
     pub mean_length: f64,
+    /// Mean undiscounted return of the sampled trajectories (before dropping).
+    pub mean_return: f64,
 }

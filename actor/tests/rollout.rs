@@ -67,6 +67,7 @@ impl RewardScorer for AtLeastThree {
             .iter()
             .map(|c| {
                 Ok(RewardVerdict {
+                    success: c.superpoints.len() >= 3,
                     semantic_ok: c.superpoints.len() >= 3,
                     geometric_ok: false,
                     cost: 0.1,

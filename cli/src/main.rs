@@ -30,6 +30,10 @@ enum Command {
     Eval(commands::eval::Args),
     /// DBSCAN (scikit-learn semantics) of a point file, for inspection.
     Dbscan(commands::dbscan::Args),
+    /// Train the agent (seed and merge policies, backbone) and collect pseudo labels.
+    Train(Box<commands::train::Args>),
+    /// A run's pseudo masks as ScanNet prediction files (and coloured PLYs).
+    Export(commands::export::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +52,7 @@ fn main() -> anyhow::Result<()> {
         Command::Superpoints(args) => commands::superpoints::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Dbscan(args) => commands::dbscan::run(args),
+        Command::Train(args) => commands::train::run(*args),
+        Command::Export(args) => commands::export::run(args),
     }
 }

@@ -2,7 +2,18 @@
 //! pseudo-label store, and the single-process training loop with its run folder (config,
 //! checkpoints, metrics.csv, plots).
 
+pub mod dedup;
+pub mod error;
 pub mod gae;
 pub mod memory;
 pub mod ppo;
+pub mod pseudo;
 pub mod update;
+
+pub use error::{LearnerError, Result};
+pub mod auxiliary;
+pub mod checkpoint;
+pub mod metrics;
+pub mod plots;
+pub mod predictions;
+pub mod train;

@@ -141,7 +141,7 @@ fn step_once(
         values.push(out.value);
         let h = categorical_entropy(&out.logits).mean(Kind::Float);
         stats.entropy_seed = h.double_value(&[]);
-        entropy = entropy + h;
+        entropy += h;
         old_values.extend(seeds.iter().map(|s| s.old_value));
         advantages.extend(seeds.iter().map(|s| s.advantage));
         targets.extend(seeds.iter().map(|s| s.target));
@@ -173,7 +173,7 @@ fn step_once(
         values.push(out.value);
         let h = bernoulli_entropy(&out.logits.narrow(1, 1, t - 1)).mean(Kind::Float);
         stats.entropy_merge = h.double_value(&[]);
-        entropy = entropy + h;
+        entropy += h;
         old_values.extend(merges.iter().map(|m| m.old_value));
         advantages.extend(merges.iter().map(|m| m.advantage));
         targets.extend(merges.iter().map(|m| m.target));
@@ -197,7 +197,7 @@ fn step_once(
     let mut total = loss.total;
     if let Some(aux) = source.auxiliary_loss(&features) {
         stats.auxiliary = aux.double_value(&[]);
-        total = total + aux;
+        total += aux;
     }
     stats.loss = total.double_value(&[]);
     optimiser.zero_grad();

@@ -151,7 +151,7 @@ impl Backbone {
                 .apply(&round.w1)
                 .gelu("tanh")
                 .apply(&round.w2);
-            s = s + m;
+            s += m;
         }
         s.apply(&self.head)
     }

@@ -3,7 +3,9 @@
 pub mod baseline;
 pub mod dbscan;
 pub mod eval;
+pub mod export;
 pub mod inspect;
 pub mod prepare;
 pub mod superpoints;
 pub mod synth;
+pub mod train;

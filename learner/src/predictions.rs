@@ -1,0 +1,51 @@
+//! The store's masks as predictions (vertex lists per mask), for export and evaluation.
+
+use foundobj_core::Scene;
+use foundobj_core::baseline::AGNOSTIC_LABEL;
+use foundobj_core::eval::{PredInstance, ScenePred};
+
+use crate::pseudo::PseudoStore;
+
+/// Which masks to turn into predictions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaskSet {
+    /// The agent's masks and the NCut masks (the training targets of the reference).
+    AgentAndNcut,
+    /// The agent's masks only.
+    Agent,
+}
+
+/// The masks of `scene` in `store` as class-agnostic predictions (score order: as stored;
+/// NCut masks carry the store's NCut score).
+pub fn scene_predictions(
+    store: &PseudoStore,
+    scene: &Scene,
+    set: MaskSet,
+    ncut_score: f64,
+) -> ScenePred {
+    let members = scene.superpoint_members();
+    let to_instance = |superpoints: &[u32], score: f64| {
+        let mut vertices: Vec<u32> = superpoints
+            .iter()
+            .filter(|&&s| (s as usize) < members.rows())
+            .flat_map(|&s| members.row(s as usize).iter().copied())
+            .collect();
+        vertices.sort_unstable();
+        PredInstance {
+            vertices,
+            label: AGNOSTIC_LABEL,
+            score,
+        }
+    };
+    let mut instances: Vec<PredInstance> = store
+        .masks(&scene.name)
+        .iter()
+        .map(|m| to_instance(&m.superpoints, m.score))
+        .collect();
+    if set == MaskSet::AgentAndNcut
+        && let Some(ncut) = store.ncut_masks(&scene.name)
+    {
+        instances.extend(ncut.iter().map(|m| to_instance(&m.superpoints, ncut_score)));
+    }
+    ScenePred { instances }
+}
