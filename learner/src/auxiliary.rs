@@ -87,7 +87,7 @@ mod tests {
             edges,
             vec![(0, 1, true), (1, 2, false), (2, 3, false), (0, 2, false)]
         );
-        let good = Tensor::from_slice(&[1.0f32, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 1.0]).view([4, 2]);
+        let good = Tensor::from_slice(&[1.0f32, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0]).view([4, 2]);
         let bad = Tensor::from_slice(&[1.0f32, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0]).view([4, 2]);
         let lg = edge_loss(&[good], std::slice::from_ref(&edges), 0.2).unwrap();
         let lb = edge_loss(&[bad], &[edges], 0.2).unwrap();
