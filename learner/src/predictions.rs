@@ -15,8 +15,11 @@ pub enum MaskSet {
     Agent,
 }
 
-/// The masks of `scene` in `store` as class-agnostic predictions (score order: as stored;
-/// NCut masks carry the store's NCut score).
+/// The masks of `scene` in `store` as class-agnostic predictions: the agent's masks with their
+/// scores, then (with [`MaskSet::AgentAndNcut`]) the NCut masks with `ncut_score` plus
+/// `10⁻⁶ ×` their point count. NCut masks thus rank above the agent's (as they win the
+/// deduplication), and among themselves by size, as `foundobj baseline ncut` scores them,
+/// instead of all tying (one tied score would collapse the precision-recall curve to a point).
 pub fn scene_predictions(
     store: &PseudoStore,
     scene: &Scene,
@@ -45,7 +48,11 @@ pub fn scene_predictions(
     if set == MaskSet::AgentAndNcut
         && let Some(ncut) = store.ncut_masks(&scene.name)
     {
-        instances.extend(ncut.iter().map(|m| to_instance(&m.superpoints, ncut_score)));
+        instances.extend(ncut.iter().map(|m| {
+            let mut inst = to_instance(&m.superpoints, ncut_score);
+            inst.score += inst.vertices.len() as f64 * 1e-6;
+            inst
+        }));
     }
     ScenePred { instances }
 }

@@ -62,6 +62,8 @@ pub struct TrainConfig {
     /// Evaluate the pseudo masks against `gt/` after iteration 1, every this many iterations
     /// and at the end (0 = only at the end). Evaluation never feeds back into training.
     pub eval_every: u64,
+    /// Stop after this much training time, seconds (0 = no limit; `iterations` still caps).
+    pub max_seconds: f64,
     /// libtorch intra-op threads (0 = libtorch's default).
     pub threads: usize,
     /// `cpu`, `cuda`, `cuda:N` or `auto`.
@@ -93,6 +95,7 @@ impl Default for TrainConfig {
             split: String::new(),
             checkpoint_every: 10,
             eval_every: 0,
+            max_seconds: 0.0,
             threads: 0,
             device: "cpu".into(),
             prepare: PrepareConfig {
@@ -352,11 +355,16 @@ impl<'a> Trainer<'a> {
         &self.metrics
     }
 
-    /// Runs until `config.iterations` iterations are done (or `stop` says so between
-    /// iterations), checkpointing, evaluating and plotting as configured; a final checkpoint,
-    /// evaluation (when GT exists) and plots are written at the end.
+    /// Runs until `config.iterations` iterations are done, `config.max_seconds` of training
+    /// time have passed, or `stop` says so (checked between iterations), checkpointing,
+    /// evaluating and plotting as configured; a final checkpoint, evaluation (when GT exists)
+    /// and plots are written at the end.
     pub fn run(&mut self, stop: &dyn Fn() -> bool) -> Result<Option<PseudoEval>> {
-        while self.iteration < self.config.iterations && !stop() {
+        let limit = self.config.max_seconds;
+        while self.iteration < self.config.iterations
+            && !(limit > 0.0 && self.elapsed_s >= limit)
+            && !stop()
+        {
             self.step()?;
             let it = self.iteration;
             let every = self.config.eval_every;

@@ -49,6 +49,10 @@ pub struct Args {
     /// (0 = only at the end). Evaluation never feeds back into training.
     #[arg(long, value_name = "N")]
     pub eval_every: Option<u64>,
+    /// Stop after this many minutes of training (the final checkpoint, evaluation and plots
+    /// follow).
+    #[arg(long)]
+    pub max_minutes: Option<f64>,
     /// libtorch threads (0 = its default).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -184,6 +188,9 @@ fn effective_config(args: &Args) -> anyhow::Result<RunConfig> {
     }
     if let Some(e) = args.eval_every {
         config.train.eval_every = e;
+    }
+    if let Some(m) = args.max_minutes {
+        config.train.max_seconds = m * 60.0;
     }
     if let Some(t) = args.threads {
         config.train.threads = t;

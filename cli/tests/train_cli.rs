@@ -1,0 +1,201 @@
+//! `foundobj train --single-process` and `foundobj export` end to end on a small synthetic
+//! dataset: the label-free guarantee (the same pseudo labels with `gt/` removed), resuming,
+//! and exporting the pseudo masks so that `foundobj eval` reproduces the run's own AP.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn foundobj(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "foundobj {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A quick configuration: small batches, few trajectories, an evaluation after iteration 1.
+const CONFIG: &str = r#"
+[train]
+scenes_per_batch = 2
+checkpoint_every = 2
+
+[train.rollout]
+trajectories = 12
+min_kept = 4
+"#;
+
+fn pseudo_files(run: &Path) -> Vec<(String, String)> {
+    let mut files: Vec<(String, String)> = std::fs::read_dir(run.join("pseudo"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().to_string(),
+                std::fs::read_to_string(&p).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn label_free_resumable_and_exportable() {
+    let tmp = tempfile::tempdir().unwrap();
+    let with_gt = tmp.path().join("with_gt");
+    foundobj(&[
+        "synth",
+        "scenes",
+        "--out",
+        s(&with_gt),
+        "--scenes",
+        "2",
+        "--seed",
+        "3",
+        "--min-points",
+        "12000",
+        "--max-points",
+        "16000",
+    ]);
+    // The same dataset without ground truth.
+    let without_gt = tmp.path().join("without_gt");
+    std::fs::create_dir_all(without_gt.join("scenes")).unwrap();
+    std::fs::copy(
+        with_gt.join("dataset.toml"),
+        without_gt.join("dataset.toml"),
+    )
+    .unwrap();
+    for e in std::fs::read_dir(with_gt.join("scenes")).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, without_gt.join("scenes").join(p.file_name().unwrap())).unwrap();
+    }
+    assert!(with_gt.join("gt").is_dir() && !without_gt.join("gt").exists());
+    let config = tmp.path().join("quick.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+
+    let run_a = tmp.path().join("run_a");
+    let run_b = tmp.path().join("run_b");
+    for (data, run) in [(&with_gt, &run_a), (&without_gt, &run_b)] {
+        foundobj(&[
+            "train",
+            "--single-process",
+            "--dataset",
+            s(data),
+            "--out",
+            s(run),
+            "--config",
+            s(&config),
+            "--iterations",
+            "3",
+            "--seed",
+            "5",
+            "--eval-every",
+            "1",
+        ]);
+    }
+    let (a, b) = (pseudo_files(&run_a), pseudo_files(&run_b));
+    assert_eq!(a, b, "pseudo labels differ with and without gt/");
+    let ncut = |run: &Path| std::fs::read_dir(run.join("pseudo/ncut")).unwrap().count();
+    assert_eq!(ncut(&run_a), 2);
+    assert_eq!(ncut(&run_b), 2);
+
+    // metrics.csv: header with the issue's columns, one row per iteration, AP only with GT.
+    let metrics = std::fs::read_to_string(run_a.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    for col in [
+        "success_rate",
+        "mean_episode_length",
+        "mean_return",
+        "loss",
+        "entropy_seed",
+        "entropy_merge",
+        "pseudo_masks",
+        "iter_per_s",
+        "pseudo_ap50",
+    ] {
+        assert!(header.contains(&col), "metrics.csv lacks {col}");
+    }
+    assert_eq!(metrics.lines().count(), 4);
+    let ap50 = header.iter().position(|c| *c == "pseudo_ap50").unwrap();
+    let cell = |text: &str, row: usize| {
+        text.lines()
+            .nth(row)
+            .unwrap()
+            .split(',')
+            .nth(ap50)
+            .unwrap()
+            .to_string()
+    };
+    assert!(!cell(&metrics, 1).is_empty() && !cell(&metrics, 3).is_empty());
+    let metrics_b = std::fs::read_to_string(run_b.join("metrics.csv")).unwrap();
+    assert!(cell(&metrics_b, 3).is_empty(), "no AP without gt/");
+    assert!(run_a.join("eval.json").is_file() && !run_b.join("eval.json").exists());
+    assert!(run_a.join("plots/success.png").is_file());
+
+    // Resume to 5 iterations: rows 1..5, checkpoint at 5.
+    foundobj(&[
+        "train",
+        "--single-process",
+        "--out",
+        s(&run_b),
+        "--resume",
+        "--iterations",
+        "5",
+    ]);
+    let metrics_b = std::fs::read_to_string(run_b.join("metrics.csv")).unwrap();
+    let its: Vec<String> = metrics_b
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().to_string())
+        .collect();
+    assert_eq!(its, ["1", "2", "3", "4", "5"]);
+    let state = std::fs::read_to_string(run_b.join("checkpoints/state.json")).unwrap();
+    assert!(state.contains("\"iteration\": 5"), "{state}");
+    // A second run into the same folder without --resume is refused.
+    let again = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args([
+            "train",
+            "--single-process",
+            "--dataset",
+            s(&with_gt),
+            "--out",
+            s(&run_a),
+        ])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
+
+    // Export + eval reproduce the run's own evaluation.
+    let pred = tmp.path().join("pred");
+    foundobj(&["export", "--run", s(&run_a), "--out", s(&pred), "--ply"]);
+    assert!(pred.join("ply/scene0000_00.ply").is_file());
+    let out = foundobj(&[
+        "eval",
+        "--gt",
+        s(&with_gt.join("gt")),
+        "--pred",
+        s(&pred),
+        "--json",
+    ]);
+    let exported: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let own: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_a.join("eval.json")).unwrap()).unwrap();
+    for key in ["ap", "ap50", "ap25"] {
+        let (x, y) = (
+            exported[key].as_f64().unwrap(),
+            own["pseudo"][key].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() < 1e-9, "{key}: exported {x}, run {y}");
+    }
+}
