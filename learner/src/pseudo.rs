@@ -14,7 +14,8 @@
 //! 3. duplicates are removed (IoU `nms_iou`, inclusion `inclusion`, see [`crate::dedup`]);
 //! 4. when NCut deduplication is on, the survivors are deduplicated once more together with
 //!    the scene's NCut masks (scored `ncut_score`, so NCut masks win); only agent masks that
-//!    survive are stored.
+//!    survive are stored — and when none survives, the stored masks stay as they were (the
+//!    reference does not rewrite the file then).
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -226,6 +227,14 @@ impl PseudoStore {
                 .map(|(m, _)| m)
                 .collect();
         }
+        if survivors.is_empty() && !stored.is_empty() {
+            // As the reference: when no agent mask survives, the stored file is not rewritten.
+            return Ok(UpdateOutcome {
+                added: 0,
+                total: stored.len(),
+                semantic: stored.iter().filter(|m| m.semantic).count(),
+            });
+        }
         let added = survivors.iter().filter(|(new, _)| *new).count();
         debug_assert!(added <= new_count);
         let masks: Vec<PseudoMask> = survivors.into_iter().map(|(_, m)| m).collect();
@@ -365,6 +374,19 @@ mod tests {
             })
             .count();
         assert_eq!(leftovers, 0);
+        // A candidate that beats a stored mask by NMS and then loses to an NCut mask leaves
+        // no survivor: the stored mask stays.
+        store
+            .set_ncut("t", vec![mask(&[2, 3, 4, 5, 6, 7], 0.0, true)])
+            .unwrap();
+        store
+            .update("t", vec![mask(&[0, 1, 2, 3], 0.5, true)], &voxels)
+            .unwrap();
+        let out = store
+            .update("t", vec![mask(&[1, 2, 3, 4, 5], 0.9, true)], &voxels)
+            .unwrap();
+        assert_eq!((out.added, out.total), (0, 1));
+        assert_eq!(store.masks("t")[0].superpoints, vec![0, 1, 2, 3]);
         let bad = store.update("s", vec![mask(&[25], 1.0, true)], &voxels);
         assert!(bad.unwrap_err().to_string().contains("superpoint 25"));
     }
