@@ -44,6 +44,10 @@ enum Command {
     /// Whole-system benchmarks (`bench reward --transport shm|grpc`).
     #[command(subcommand)]
     Bench(commands::bench::Command),
+    /// Train the agent (seed and merge policies, backbone) and collect pseudo labels.
+    Train(Box<commands::train::Args>),
+    /// A run's pseudo masks as ScanNet prediction files (and coloured PLYs).
+    Export(commands::export::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -67,5 +71,7 @@ fn main() -> anyhow::Result<()> {
         Command::TrainCenterField(args) => commands::train_center_field::run(*args),
         Command::Score(args) => commands::score::run(args),
         Command::Bench(command) => commands::bench::run(command),
+        Command::Train(args) => commands::train::run(*args),
+        Command::Export(args) => commands::export::run(args),
     }
 }

@@ -1,6 +1,7 @@
 //! foundobj-models: the networks, on libtorch through tch.
 
 pub mod attention;
+pub mod backbone;
 pub mod center_field;
 pub mod device;
 pub mod extractor;

@@ -1,14 +1,16 @@
 //! One module per subcommand; each has `Args` (clap) and `run`.
 
 pub mod baseline;
-pub mod center_field;
 pub mod bench;
+pub mod center_field;
 pub mod dbscan;
 pub mod eval;
+pub mod export;
 pub mod features;
 pub mod inspect;
 pub mod prepare;
 pub mod score;
 pub mod superpoints;
 pub mod synth;
+pub mod train;
 pub mod train_center_field;
