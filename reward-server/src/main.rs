@@ -31,13 +31,14 @@ struct Args {
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
     /// Centre-field checkpoint (safetensors written by the centre-field trainer) for the
-    /// geometric reward.
+    /// geometric reward. Default: the checkpoint shipped in assets/center_field/, whenever
+    /// the rule needs the geometric reward.
     #[arg(long)]
     center_field: Option<PathBuf>,
     /// Run the centre field on CUDA device N instead of the CPU.
     #[arg(long)]
     cuda: Option<usize>,
-    /// How the rewards combine; `or`, `and` and `geometric-only` need --center-field.
+    /// How the rewards combine; `or`, `and` and `geometric-only` use the centre field.
     #[arg(long, value_enum, default_value_t = Rule::Or)]
     rule: Rule,
     /// Cut-cost variant: the released code (`official`) or the paper.
@@ -154,7 +155,11 @@ async fn main() -> anyhow::Result<()> {
         .map(|s| s.parse::<Listen>())
         .collect::<Result<Vec<_>, _>>()?;
     let config = scoring_config(&args)?;
-    let core = match &args.center_field {
+    let center_field = args.center_field.clone().or_else(|| {
+        (!matches!(args.rule, Rule::SemanticOnly))
+            .then(foundobj_models::center_field::default_checkpoint)
+    });
+    let core = match &center_field {
         Some(path) => {
             let device = args.cuda.map_or(tch::Device::Cpu, tch::Device::Cuda);
             let cf = foundobj_models::center_field::CenterField::load(path, device)
