@@ -56,10 +56,14 @@ pub struct Args {
     /// libtorch threads (0 = its default).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Reward rule: or, and, geometric-only, semantic-only. The geometric rules need a
-    /// centre field, which this command cannot load yet: use semantic-only (the default).
+    /// Reward rule: or, and, geometric-only, semantic-only (the default). The geometric rules
+    /// run the centre field of --center-field.
     #[arg(long)]
     pub reward_rule: Option<String>,
+    /// Centre-field checkpoint for the geometric rules (default: the `small` checkpoint
+    /// shipped in assets/center_field/).
+    #[arg(long, value_name = "CKPT")]
+    pub center_field: Option<PathBuf>,
 }
 
 /// The run's config.toml.
@@ -76,8 +80,8 @@ pub struct RunConfig {
     pub reward: ScoringConfig,
 }
 
-/// The reward section's default: the reference's scoring with the semantic-only rule, since
-/// no centre field is wired into training yet.
+/// The reward section's default: the reference's scoring with the semantic-only rule (the
+/// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
 fn default_reward() -> ScoringConfig {
     ScoringConfig {
         rule: RewardRule::SemanticOnly,
@@ -227,7 +231,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let text = toml::to_string(&config).context("encoding config.toml")?;
     foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
 
-    let core = ScoringCore::new(config.reward.clone()).context("building the scoring core")?;
+    let core = if config.reward.rule == RewardRule::SemanticOnly {
+        ScoringCore::new(config.reward.clone())
+    } else {
+        let path = args
+            .center_field
+            .clone()
+            .unwrap_or_else(foundobj_models::center_field::default_checkpoint);
+        let field = foundobj_models::center_field::CenterField::load(&path, tch::Device::Cpu)
+            .with_context(|| format!("loading the centre field {}", path.display()))?;
+        ScoringCore::with_center_field(config.reward.clone(), field)
+    }
+    .context("building the scoring core")?;
     for name in training_scenes(&dataset, &config.train.split)? {
         let scene = dataset.load_scene(&name)?;
         core.load_scene(&name, scene)
