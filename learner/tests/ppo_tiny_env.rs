@@ -27,7 +27,13 @@ impl FeatureSource for Fixed {
     }
 }
 
+/// libtorch's generator is global and the tests of this binary run in parallel threads:
+/// seeding and drawing the initial weights happen under one lock, so every test starts from
+/// the same network whatever the interleaving.
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn setup() -> (nn::VarStore, PolicyNet, Tensor) {
+    let _rng = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
     tch::manual_seed(1);
     let vs = nn::VarStore::new(Device::Cpu);
     let policy = PolicyNet::new(
