@@ -23,16 +23,8 @@ use tch::Device;
 const REPEAT: usize = 4;
 
 fn venv_python() -> PathBuf {
-    let libtorch = std::env::var("LIBTORCH")
-        .ok()
-        .or_else(|| option_env!("LIBTORCH").map(str::to_string))
-        .expect("LIBTORCH is not set: source scripts/env.sh");
-    PathBuf::from(libtorch)
-        .ancestors()
-        .nth(4)
-        .expect("LIBTORCH is <venv>/lib/pythonX.Y/site-packages/torch")
-        .join("bin")
-        .join("python")
+    foundobj_models::setup::venv_python()
+        .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 
 const DINO_SHAPED: &str = r#"

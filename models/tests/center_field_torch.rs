@@ -8,22 +8,12 @@ use std::process::Command;
 use foundobj_models::center_field::{CenterField, CenterFieldConfig};
 use tch::{Device, Kind, Tensor};
 
-/// The setup venv's python: `$LIBTORCH` (set by scripts/env.sh, also recorded at build time)
-/// is `<venv>/lib/pythonX.Y/site-packages/torch`.
 fn venv_python() -> PathBuf {
-    let libtorch = std::env::var("LIBTORCH")
-        .ok()
-        .or_else(|| option_env!("LIBTORCH").map(str::to_string))
-        .expect("LIBTORCH is not set: source scripts/env.sh (after scripts/setup.sh)");
-    let venv = PathBuf::from(&libtorch)
-        .ancestors()
-        .nth(4)
-        .expect("LIBTORCH is <venv>/lib/pythonX.Y/site-packages/torch")
-        .to_path_buf();
-    let python = venv.join("bin").join("python");
+    let python = foundobj_models::setup::venv_python()
+        .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)");
     assert!(
         python.exists(),
-        "no python at {} (LIBTORCH={libtorch})",
+        "no python at {} (run scripts/setup.sh)",
         python.display()
     );
     python

@@ -11,16 +11,8 @@ use foundobj_models::extractor::{Extractor, Preprocess};
 use tch::{CModule, Device, Kind, Tensor};
 
 fn venv_python() -> PathBuf {
-    let libtorch = std::env::var("LIBTORCH")
-        .ok()
-        .or_else(|| option_env!("LIBTORCH").map(str::to_string))
-        .expect("LIBTORCH is not set: source scripts/env.sh (after scripts/setup.sh)");
-    PathBuf::from(libtorch)
-        .ancestors()
-        .nth(4)
-        .expect("LIBTORCH is <venv>/lib/pythonX.Y/site-packages/torch")
-        .join("bin")
-        .join("python")
+    foundobj_models::setup::venv_python()
+        .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 
 /// torchvision's tensor path: resize the short side to 952 (long side truncated), bilinear

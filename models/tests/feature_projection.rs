@@ -18,19 +18,9 @@ use nalgebra::Vector4;
 use rgbd_scene::{COLORS, HIDDEN_SUPERPOINT, RgbdScene};
 use tch::{Device, Tensor};
 
-/// The setup venv's python: `$LIBTORCH` (set by scripts/env.sh, also recorded at build time)
-/// is `<venv>/lib/pythonX.Y/site-packages/torch`.
 fn venv_python() -> PathBuf {
-    let libtorch = std::env::var("LIBTORCH")
-        .ok()
-        .or_else(|| option_env!("LIBTORCH").map(str::to_string))
-        .expect("LIBTORCH is not set: source scripts/env.sh (after scripts/setup.sh)");
-    let venv = PathBuf::from(&libtorch)
-        .ancestors()
-        .nth(4)
-        .expect("LIBTORCH is <venv>/lib/pythonX.Y/site-packages/torch")
-        .to_path_buf();
-    venv.join("bin").join("python")
+    foundobj_models::setup::venv_python()
+        .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 
 /// Two extractors: `[rgb, u, v]` per pixel at full resolution, and the same averaged over
