@@ -81,6 +81,22 @@ impl From<foundobj_core::Error> for Error {
     }
 }
 
+impl From<foundobj_shm::ShmError> for Error {
+    /// The shared-memory transport's errors, named for the reward server (the transport's
+    /// own messages already name the `reward` service).
+    fn from(e: foundobj_shm::ShmError) -> Self {
+        use foundobj_shm::ShmError;
+        match e {
+            ShmError::Unavailable(m) => Error::Unavailable(m),
+            ShmError::Timeout(t) => {
+                Error::Unavailable(format!("no answer from the reward server within {t:?}"))
+            }
+            ShmError::TooLarge(m) | ShmError::InvalidName(m) => Error::InvalidArgument(m),
+            ShmError::Internal(m) => Error::Internal(m),
+        }
+    }
+}
+
 impl From<Error> for tonic::Status {
     fn from(e: Error) -> Self {
         tonic::Status::new(e.code(), e.to_string())

@@ -4,7 +4,8 @@
 //!   synchronous and thread-safe, reused in-process by the agent.
 //! * [`handler`]: one request handler behind both transports (limits, metrics, tracing), with
 //!   [`batching`] across callers in front of the core.
-//! * [`grpc`] and [`shm`]: the transports; [`client`]: one client for either address.
+//! * [`grpc`] and [`shm`]: the transports (shared memory through `foundobj_shm`); [`client`]:
+//!   one client for either address.
 //! * [`server`]: a whole server (listeners, shutdown); [`metrics`], [`snapshot`]: operations.
 //! * [`error`]: the error type and its gRPC status codes; [`convert`]: message conversions.
 

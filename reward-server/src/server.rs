@@ -10,7 +10,7 @@ use tokio::sync::watch;
 
 use crate::error::{Error, Result};
 use crate::handler::RewardHandler;
-use crate::shm::{ShmConfig, ShmServer, parse_address};
+use crate::shm::{ShmConfig, ShmServer, parse_address, start_server};
 use crate::{grpc, metrics, snapshot};
 
 /// One listening address.
@@ -119,11 +119,10 @@ impl RunningServer {
                 Listen::Shm(name) => {
                     let (h, cfg, name) = (handler.clone(), options.shm.clone(), name.clone());
                     let runtime = tokio::runtime::Handle::current();
-                    let server = tokio::task::spawn_blocking(move || {
-                        ShmServer::start(&name, h, runtime, cfg)
-                    })
-                    .await
-                    .map_err(|e| Error::Internal(format!("shm start: {e}")))??;
+                    let server =
+                        tokio::task::spawn_blocking(move || start_server(&name, h, runtime, cfg))
+                            .await
+                            .map_err(|e| Error::Internal(format!("shm start: {e}")))??;
                     shm.push(server);
                 }
             }

@@ -289,3 +289,83 @@ async fn health_and_reflection_answer_for_grpcurl() {
     assert!(e.to_string().contains("upload the scene inline"), "{e}");
     t.server.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shm_errors_name_the_reward_server() {
+    use foundobj_shm::{BoxReply, ShmConfig, ShmHandler, ShmServer};
+    use prost::Message;
+    use reward_server::shm::{SERVICE, ShmClient};
+    use std::time::Duration;
+
+    // Bytes that are no RewardRequest: answered with InvalidArgument, and serving goes on.
+    let t = common::server::start("malformed", semantic(), None, Limits::default(), None).await;
+    let name = t.shm.trim_start_matches("shm://").to_string();
+    let (reply, listed) = tokio::task::spawn_blocking(move || {
+        let raw = foundobj_shm::ShmClient::connect(&name, SERVICE).unwrap();
+        let reply = raw
+            .call(&[0xff, 0xff, 0xff], Duration::from_secs(10))
+            .unwrap();
+        let client = ShmClient::connect(&name, Duration::from_secs(10)).unwrap();
+        let list = pb::RewardRequest {
+            call: Some(pb::reward_request::Call::ListScenes(Default::default())),
+        };
+        (reply, client.call(&list))
+    })
+    .await
+    .unwrap();
+    let Some(pb::reward_reply::Result::Error(status)) =
+        pb::RewardReply::decode(reply.as_slice()).unwrap().result
+    else {
+        panic!("a malformed request gets an error reply");
+    };
+    assert_eq!(status.code, tonic::Code::InvalidArgument as i32);
+    assert!(
+        status.message.contains("malformed request (3 bytes)"),
+        "{status:?}"
+    );
+    assert!(listed.is_ok(), "{listed:?}");
+    t.server.shutdown().await.unwrap();
+
+    let missing = common::server::shm_name("missing");
+    let e = ShmClient::connect(&missing, Duration::from_secs(1)).unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Unavailable, "{e}");
+    assert!(
+        e.to_string()
+            .contains(&format!("no reward server at shm://{missing}")),
+        "{e}"
+    );
+
+    // A server that never answers in time: the timeout is Unavailable, naming the wait.
+    struct Silent;
+    impl ShmHandler for Silent {
+        fn handle(&self, _: Vec<u8>) -> BoxReply {
+            Box::pin(async {
+                tokio::time::sleep(Duration::from_secs(2)).await;
+                Vec::new()
+            })
+        }
+    }
+    let name = common::server::shm_name("silent");
+    let runtime = tokio::runtime::Handle::current();
+    let e = tokio::task::spawn_blocking(move || {
+        let server = ShmServer::start(
+            &name,
+            SERVICE,
+            std::sync::Arc::new(Silent),
+            runtime,
+            ShmConfig::default(),
+        )
+        .unwrap();
+        let client = ShmClient::connect(&name, Duration::from_millis(50)).unwrap();
+        let e = client.call(&pb::RewardRequest::default()).unwrap_err();
+        server.stop(Duration::ZERO).unwrap();
+        e
+    })
+    .await
+    .unwrap();
+    assert_eq!(e.code(), tonic::Code::Unavailable, "{e}");
+    assert_eq!(
+        e.to_string(),
+        "no answer from the reward server within 50ms"
+    );
+}
