@@ -109,10 +109,13 @@ impl ShmClient {
         self.wake_server.notify().map_err(iox("wake server"))?;
         let deadline = Instant::now() + timeout;
         loop {
+            // Looked at before receiving: the server closes the request right after
+            // answering, so a closed request's answer is already there to receive.
+            let connected = pending.is_connected();
             if let Some(response) = pending.receive().map_err(iox("receive response"))? {
                 return Ok(response.payload().to_vec());
             }
-            if !pending.is_connected() {
+            if !connected {
                 return Err(ShmError::Unavailable(format!(
                     "the {} server went away",
                     self.service

@@ -95,6 +95,32 @@ fn concurrent_clients_from_threads_get_their_own_answers() {
 }
 
 #[test]
+fn quick_answers_in_a_row_are_never_mistaken_for_a_lost_server() {
+    // An instant handler answers (and closes the request) while the client is between
+    // looking for the answer and asking whether the request is still open.
+    let rt = runtime();
+    let name = unique_name();
+    let server = start(&name, echo(), &rt);
+    std::thread::scope(|s| {
+        for t in 0..4 {
+            let name = &name;
+            s.spawn(move || {
+                let client = ShmClient::connect(name, "test").unwrap();
+                for i in 0..2000 {
+                    let reply = client.call(&[t], LONG);
+                    assert_eq!(
+                        reply.unwrap(),
+                        [b'e', b'c', b'h', b'o', b':', t],
+                        "call {i}"
+                    );
+                }
+            });
+        }
+    });
+    server.stop(LONG).unwrap();
+}
+
+#[test]
 fn eight_mib_both_ways() {
     let rt = runtime();
     let name = unique_name();
