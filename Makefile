@@ -21,8 +21,13 @@ demo: setup
 	target/release/foundobj inspect $(DEMO_DIR)
 
 ## The whole test suite (unit, integration, fixtures, CLI).
-test: setup
+test: setup validate-deploy
 	$(CARGO_ENV) cargo test --workspace --no-fail-fast
+
+## The deploy/ manifests: yamllint, kustomize + strict schema validation, offline.
+.PHONY: validate-deploy
+validate-deploy:
+	@scripts/validate-deploy.sh
 
 ## Formatting and lints, as CI would want them.
 lint: setup

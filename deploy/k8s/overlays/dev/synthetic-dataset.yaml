@@ -1,0 +1,50 @@
+# Every pod makes the same synthetic dataset in its own emptyDir before it starts: the
+# generator is deterministic (same seed, same bytes), so learner, reward servers and actors
+# agree on every scene without shared storage. Applied to each workload by kustomization.yaml.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: any
+spec:
+  template:
+    spec:
+      initContainers:
+        - name: synthetic-dataset
+          image: foundobj
+          imagePullPolicy: IfNotPresent
+          command: ["/bin/sh", "-c"]
+          args:
+            - |
+              set -eu
+              if [ -f /data/dataset/dataset.toml ]; then
+                echo "dataset present in /data/dataset"
+                exit 0
+              fi
+              rm -rf /data/dataset.partial
+              foundobj synth scenes --out /data/dataset.partial --scenes 8 --seed 1
+              mv /data/dataset.partial /data/dataset
+          env:
+            - name: HOME
+              value: /tmp
+          resources:
+            requests:
+              cpu: 500m
+              memory: 512Mi
+            limits:
+              cpu: "1"
+              memory: 1Gi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: ["ALL"]
+          volumeMounts:
+            - name: dataset
+              mountPath: /data
+            - name: tmp
+              mountPath: /tmp
+      volumes:
+        - name: dataset
+          persistentVolumeClaim: null
+          emptyDir:
+            sizeLimit: 1Gi
