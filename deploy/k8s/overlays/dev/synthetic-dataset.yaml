@@ -20,9 +20,13 @@ spec:
                 echo "dataset present in /data/dataset"
                 exit 0
               fi
-              rm -rf /data/dataset.partial
-              foundobj synth scenes --out /data/dataset.partial --scenes 8 --seed 1
-              mv /data/dataset.partial /data/dataset
+              # Made aside and moved in whole: dataset.toml is written first, so an
+              # interrupted run must not leave a half dataset at /data/dataset.
+              rm -rf /data/.partial
+              mkdir /data/.partial
+              foundobj synth scenes --out /data/.partial/dataset --scenes 8 --seed 1
+              mv /data/.partial/dataset /data/dataset
+              rmdir /data/.partial
           env:
             - name: HOME
               value: /tmp
