@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Validates deploy/ offline: yamllint over deploy/, hadolint over the Dockerfile (whose CUDA
-# features must exist in the workspace), then every kustomization (base, dataset, each overlay)
-# rendered with kustomize and checked against the Kubernetes API schemas in strict mode
-# (unknown fields are errors), the TOML configs parsed, and a few deliberately broken
-# manifests that the schema check must reject (so a green run means something).
+# features must exist in the workspace); every kustomization (base, dataset, each overlay)
+# rendered with kustomize, checked against the Kubernetes API schemas in strict mode (unknown
+# fields are errors) and for references between its objects (scripts/check-k8s-references.py);
+# the TOML configs parsed; and deliberately broken manifests that those checks must reject
+# (so a green run means something).
 #
 #   FOUNDOBJ_CACHE   cache root (default: ${XDG_CACHE_HOME:-$HOME/.cache}/foundobj)
 #   KUBECTL          kubectl to render with (default: kubectl on PATH; without one, the
@@ -71,8 +72,9 @@ say "yamllint: deploy/ clean"
 "$venv/bin/hadolint" "$deploy/Dockerfile"
 features=$(sed -n 's/^ARG CUDA_FEATURES="\(.*\)"$/\1/p' "$deploy/Dockerfile")
 [ -n "$features" ] || die "deploy/Dockerfile: no ARG CUDA_FEATURES=\"...\" line"
-(cd "$root" && cargo tree --workspace --features "$features" --depth 0 >/dev/null) ||
-  die "deploy/Dockerfile: CUDA_FEATURES \"$features\" are not features of the workspace"
+(cd "$root" && cargo tree --locked --workspace --features "$features" --depth 0 >/dev/null) ||
+  die "deploy/Dockerfile: CUDA_FEATURES \"$features\" are not all workspace features," \
+    "or Cargo.lock is stale (the image builds with --locked)"
 say "Dockerfile: hadolint clean; CUDA features $features exist"
 
 tmp=$(mktemp -d)
@@ -81,8 +83,8 @@ trap 'rm -rf "$tmp"' EXIT
 version_args=()
 for v in "${K8S_VERSIONS[@]}"; do version_args+=(-k "$v"); done
 
-# Validates the manifests in file $1 (named $2 in messages); prints the validator's report
-# to $tmp/report. Fails on an invalid resource and on a kind it has no schema for.
+# Validates the manifests in file $1, leaving the validator's report in $tmp/report. Fails on
+# an invalid resource and on a kind it has no schema for (which the validator only warns of).
 validate_file() {
   local rc=0
   kubernetes_validate --strict "${version_args[@]}" "$1" >"$tmp/report" 2>&1 || rc=$?
