@@ -19,9 +19,6 @@ ARG RUNTIME_IMAGE=debian:bookworm-slim
 
 FROM ${RUST_IMAGE} AS builder
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
-ARG CUDA=0
-ARG CUDA_FEATURES="foundobj/cuda reward-server/cuda foundobj-learner/cuda"
-ARG TORCH_INDEX_URL=""
 # python3-venv: scripts/setup.sh installs torch from a wheel; g++ (in the image) builds
 # torch-sys's shim. Debian packages follow the base image's release (not pinned one by one).
 # hadolint ignore=DL3008
@@ -32,12 +29,16 @@ RUN apt-get update \
 # runtime stage puts the libraries at the same absolute path.
 ENV FOUNDOBJ_CACHE=/opt/foundobj/cache
 WORKDIR /src
-# libtorch first, in its own layer: rebuilt only when the setup script or the index changes.
+# libtorch first, in its own layer: rebuilt only when the setup script or the index changes
+# (the CUDA arguments are declared after it, so switching them reuses this layer).
+ARG TORCH_INDEX_URL=""
 COPY scripts/setup.sh scripts/env.sh scripts/
 RUN set -eu; \
     if [ -n "$TORCH_INDEX_URL" ]; then export PIP_INDEX_URL="$TORCH_INDEX_URL"; fi; \
     scripts/setup.sh
 COPY . .
+ARG CUDA=0
+ARG CUDA_FEATURES="foundobj/cuda reward-server/cuda foundobj-learner/cuda"
 # Build, then stage the binaries and every libtorch library they load, at the same absolute
 # paths (one step, so that the cached target folder is read inside its mount).
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
