@@ -8,3 +8,4 @@ pub mod extractor;
 pub mod feature_projection;
 pub mod policy;
 pub mod setup;
+pub mod weights;

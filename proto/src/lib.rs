@@ -3,8 +3,12 @@
 //!
 //! * `proto/foundobj/v1/scene.proto`: scene data uploaded inline (bulk arrays as `bytes`).
 //! * `proto/foundobj/v1/reward.proto`: `RewardService` and the shared-memory envelope.
-//! * `proto/foundobj/v1/learner.proto`: `LearnerService` and the actor messages (a sketch the
-//!   learner and actor issues extend).
+//! * `proto/foundobj/v1/learner.proto`: `LearnerService`, the rollout task and trajectory
+//!   records, and its shared-memory envelope.
+//!
+//! [`arrays`] holds the little-endian encoding of the bulk `bytes` fields.
+
+pub mod arrays;
 
 /// Generated messages, clients and servers of package `foundobj.v1`.
 #[allow(missing_docs, clippy::all)]

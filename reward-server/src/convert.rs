@@ -3,6 +3,8 @@
 use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
 use foundobj_core::neighbours::{NeighbourParams, superpoint_graphs};
 use foundobj_core::{Csr, Features, Scene};
+pub use foundobj_proto::arrays::{f32_bytes, u32_bytes};
+use foundobj_proto::arrays::{f32_values, u32_values};
 use foundobj_proto::v1 as pb;
 
 use crate::error::{Error, Result};
@@ -154,39 +156,21 @@ pub fn bank(scene_id: &str, snapshot: &BankSnapshot, threshold: f64) -> pb::GetB
 }
 
 fn le_f32(field: &str, bytes: &[u8]) -> Result<Vec<f32>> {
-    if !bytes.len().is_multiple_of(4) {
-        return Err(Error::invalid(format!(
+    f32_values(bytes).ok_or_else(|| {
+        Error::invalid(format!(
             "inline scene: `{field}` has {} bytes, not a whole number of f32 values",
             bytes.len()
-        )));
-    }
-    Ok(bytes
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect())
+        ))
+    })
 }
 
 fn le_u32(field: &str, bytes: &[u8]) -> Result<Vec<u32>> {
-    if !bytes.len().is_multiple_of(4) {
-        return Err(Error::invalid(format!(
+    u32_values(bytes).ok_or_else(|| {
+        Error::invalid(format!(
             "inline scene: `{field}` has {} bytes, not a whole number of u32 values",
             bytes.len()
-        )));
-    }
-    Ok(bytes
-        .chunks_exact(4)
-        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect())
-}
-
-/// Encodes f32 values as little-endian bytes.
-pub fn f32_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
-    values.into_iter().flat_map(f32::to_le_bytes).collect()
-}
-
-/// Encodes u32 values as little-endian bytes.
-pub fn u32_bytes(values: impl IntoIterator<Item = u32>) -> Vec<u8> {
-    values.into_iter().flat_map(u32::to_le_bytes).collect()
+        ))
+    })
 }
 
 /// The inline form of a scene (the client side of an upload).

@@ -192,33 +192,9 @@ pub fn read_config(path: &Path) -> Result<CenterFieldConfig> {
 
 /// Writes the tensors of `vs` (as f32, sorted by name) and `config` to a safetensors file.
 pub fn save_var_store(vs: &nn::VarStore, config: &CenterFieldConfig, path: &Path) -> Result<()> {
-    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-    named.sort_by(|a, b| a.0.cmp(&b.0));
-    let data: Vec<(String, Vec<usize>, Vec<u8>)> = named
-        .into_iter()
-        .map(|(name, t)| {
-            let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();
-            let flat = t
-                .detach()
-                .to_kind(Kind::Float)
-                .to_device(Device::Cpu)
-                .contiguous()
-                .view([-1]);
-            let values: Vec<f32> = Vec::try_from(&flat).map_err(CenterFieldError::Torch)?;
-            let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-            Ok((name, shape, bytes))
-        })
-        .collect::<Result<_>>()?;
-    let views = data
-        .iter()
-        .map(|(name, shape, bytes)| {
-            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytes)
-                .map(|v| (name.clone(), v))
-                .map_err(|e| checkpoint_error(path, e.to_string()))
-        })
-        .collect::<Result<Vec<_>>>()?;
     let json = serde_json::to_string(config).map_err(|e| checkpoint_error(path, e.to_string()))?;
     let meta = HashMap::from([(CONFIG_METADATA_KEY.to_string(), json)]);
-    safetensors::tensor::serialize_to_file(views, Some(meta), path)
-        .map_err(|e| checkpoint_error(path, e.to_string()))
+    let bytes = crate::weights::encode(vs, "", Some(meta))
+        .map_err(|e| checkpoint_error(path, e.to_string()))?;
+    std::fs::write(path, bytes).map_err(|e| checkpoint_error(path, e.to_string()))
 }

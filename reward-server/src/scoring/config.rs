@@ -46,6 +46,18 @@ impl RewardRule {
     }
 }
 
+impl std::fmt::Display for RewardRule {
+    /// The name [`RewardRule::from_str`](std::str::FromStr) reads back.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RewardRule::Or => "or",
+            RewardRule::And => "and",
+            RewardRule::GeometricOnly => "geometric-only",
+            RewardRule::SemanticOnly => "semantic-only",
+        })
+    }
+}
+
 impl std::str::FromStr for RewardRule {
     type Err = Error;
 

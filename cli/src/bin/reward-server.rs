@@ -1,0 +1,238 @@
+//! `reward-server`: scores object candidates over gRPC and shared memory (see `--help`).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Parser, ValueEnum};
+use foundobj_core::cutcost::CutCostConfig;
+use foundobj_core::dataset::Dataset;
+use reward_server::batching::BatchConfig;
+use reward_server::handler::{Limits, RewardHandler};
+use reward_server::metrics::Metrics;
+use reward_server::scoring::{RewardRule, ScoringConfig, ScoringCore};
+use reward_server::server::{Listen, RunningServer, ServerOptions};
+use reward_server::shm::ShmConfig;
+
+/// Scores object candidates (sets of superpoints) with FoundObj's geometric and semantic
+/// rewards, over gRPC (`IP:PORT`) and iceoryx2 shared memory (`shm://NAME`).
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// Prepared dataset; LoadScene by id reads scenes from it.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Where to listen: `127.0.0.1:PORT` (gRPC) or `shm://NAME`; repeat to serve both.
+    #[arg(long, required = true)]
+    listen: Vec<String>,
+    /// Prometheus endpoint, e.g. 127.0.0.1:9100 (serves /metrics).
+    #[arg(long)]
+    metrics_addr: Option<SocketAddr>,
+    /// Centre-field checkpoint (safetensors written by the centre-field trainer) for the
+    /// geometric reward. Default: the checkpoint shipped in assets/center_field/, whenever
+    /// the rule needs the geometric reward.
+    #[arg(long)]
+    center_field: Option<PathBuf>,
+    /// Run the centre field on CUDA device N instead of the CPU.
+    #[arg(long)]
+    cuda: Option<usize>,
+    /// How the rewards combine; `or`, `and` and `geometric-only` use the centre field.
+    #[arg(long, value_enum, default_value_t = Rule::Or)]
+    rule: Rule,
+    /// Cut-cost variant: the released code (`official`) or the paper.
+    #[arg(long, value_enum, default_value_t = Variant::Official)]
+    variant: Variant,
+    /// Scoring configuration (TOML, the fields of `ScoringConfig`); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Scenes to load at start (ids of --dataset; `all` loads every scene).
+    #[arg(long, value_delimiter = ',')]
+    preload: Vec<String>,
+    /// Bank snapshot file: restored on start, written periodically and on shutdown.
+    #[arg(long)]
+    snapshot: Option<PathBuf>,
+    /// Seconds between bank snapshots.
+    #[arg(long, default_value_t = 60)]
+    snapshot_every: u64,
+    /// Most shared-memory clients at once.
+    #[arg(long, default_value_t = 64)]
+    max_clients: usize,
+    /// Largest request, bytes (both transports).
+    #[arg(long, default_value_t = 256 << 20)]
+    max_message_bytes: usize,
+    /// Most candidates per Score request.
+    #[arg(long, default_value_t = 4096)]
+    max_candidates: usize,
+    /// Requests that may wait for the scoring thread before new ones are refused.
+    #[arg(long, default_value_t = 1024)]
+    queue_depth: usize,
+    /// Most candidates per scoring batch.
+    #[arg(long, default_value_t = 256)]
+    max_batch: usize,
+    /// How long a batch waits for more candidates when the centre field runs, µs.
+    #[arg(long, default_value_t = 2000)]
+    max_wait_us: u64,
+    /// Log format.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Rule {
+    Or,
+    And,
+    GeometricOnly,
+    SemanticOnly,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Variant {
+    Official,
+    Paper,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
+fn scoring_config(args: &Args) -> anyhow::Result<ScoringConfig> {
+    let mut config: ScoringConfig = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?
+        }
+        None => ScoringConfig::default(),
+    };
+    config.rule = match args.rule {
+        Rule::Or => RewardRule::Or,
+        Rule::And => RewardRule::And,
+        Rule::GeometricOnly => RewardRule::GeometricOnly,
+        Rule::SemanticOnly => RewardRule::SemanticOnly,
+    };
+    if matches!(args.variant, Variant::Paper) {
+        config.cut_cost = CutCostConfig {
+            bank_size: config.cut_cost.bank_size,
+            ..CutCostConfig::paper()
+        };
+    }
+    Ok(config)
+}
+
+fn init_tracing(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+async fn terminated() -> anyhow::Result<()> {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("installing the SIGTERM handler")?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r.context("waiting for SIGINT")?,
+        _ = term.recv() => {}
+    }
+    Ok(())
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    init_tracing(args.log_format);
+    let listen = args
+        .listen
+        .iter()
+        .map(|s| s.parse::<Listen>())
+        .collect::<Result<Vec<_>, _>>()?;
+    let config = scoring_config(&args)?;
+    let center_field = args.center_field.clone().or_else(|| {
+        (!matches!(args.rule, Rule::SemanticOnly))
+            .then(foundobj_models::center_field::default_checkpoint)
+    });
+    let core = match &center_field {
+        Some(path) => {
+            let device = args.cuda.map_or(tch::Device::Cpu, tch::Device::Cuda);
+            let cf = foundobj_models::center_field::CenterField::load(path, device)
+                .with_context(|| format!("loading the centre field {}", path.display()))?;
+            ScoringCore::with_center_field(config, cf)
+        }
+        None => ScoringCore::new(config),
+    };
+    let core = Arc::new(core.context("starting the scoring core")?);
+    let dataset = match &args.dataset {
+        Some(dir) => {
+            Some(Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?)
+        }
+        None => None,
+    };
+    if let Some(ds) = &dataset {
+        let ids = if args.preload.iter().any(|s| s == "all") {
+            ds.scene_names()
+        } else {
+            args.preload.clone()
+        };
+        for id in ids {
+            let scene = ds
+                .load_scene(&id)
+                .with_context(|| format!("preloading scene {id}"))?;
+            core.load_scene_from(&id, scene, reward_server::scoring::SceneSource::Dataset)?;
+        }
+    } else if !args.preload.is_empty() {
+        anyhow::bail!("--preload needs --dataset");
+    }
+    let metrics = Arc::new(Metrics::new()?);
+    metrics.set_scenes(core.scenes().len());
+    let handler = Arc::new(RewardHandler::new(
+        core,
+        dataset,
+        BatchConfig {
+            max_batch: args.max_batch,
+            max_wait_us: args.max_wait_us,
+            queue_depth: args.queue_depth,
+        },
+        Limits {
+            max_message_bytes: args.max_message_bytes,
+            max_candidates_per_request: args.max_candidates,
+        },
+        metrics,
+    )?);
+    let server = RunningServer::start(
+        handler,
+        ServerOptions {
+            listen,
+            metrics_addr: args.metrics_addr,
+            snapshot_path: args.snapshot.clone(),
+            snapshot_every: Duration::from_secs(args.snapshot_every),
+            shm: ShmConfig {
+                max_clients: args.max_clients,
+                ..ShmConfig::default()
+            },
+            ..ServerOptions::default()
+        },
+    )
+    .await?;
+    for addr in server.grpc_addrs() {
+        // The bound address on stdout, so that scripts using port 0 can read it.
+        println!("listening grpc://{addr}");
+    }
+    for l in &args.listen {
+        if l.starts_with("shm://") {
+            println!("listening {l}");
+        }
+    }
+    terminated().await?;
+    tracing::info!("shutting down: draining requests");
+    server.shutdown().await?;
+    tracing::info!("reward server stopped");
+    Ok(())
+}

@@ -1,0 +1,256 @@
+//! `foundobj train`: the agent's training run (DESIGN §6). By default it launches and
+//! supervises the distributed run on this machine ([`supervise`]): one reward server, the
+//! learner and `--actors` actor processes, over shared memory (or loopback gRPC).
+//! `--single-process` runs the learner, the rollouts and the reward scoring core in this one
+//! process ([`single`]); with one actor and the same seed both give the same metrics.
+//!
+//! The run folder gets `config.toml` (the effective configuration: the dataset, the
+//! `[train]` section and the reward server's `[reward]` section), `checkpoints/`, `pseudo/`,
+//! `metrics.csv`, `plots/`, `status.json` and, when the dataset has `gt/`, `eval.json` with the
+//! AP of the pseudo masks; a supervised run adds `logs/`, `processes.json` and `summary.json`.
+
+mod single;
+mod supervise;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use foundobj_core::dataset::Dataset;
+use foundobj_learner::train::TrainConfig;
+use reward_server::scoring::{RewardRule, ScoringConfig};
+use serde::{Deserialize, Serialize};
+
+/// The dataset `foundobj train` uses, and synthesises when it is absent.
+pub const DEFAULT_DATASET: &str = "data/synthetic";
+
+/// How the processes of a supervised run talk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// iceoryx2 shared memory.
+    Shm,
+    /// gRPC over loopback.
+    Grpc,
+}
+
+/// Arguments.
+#[derive(clap::Args, Debug)]
+#[command(after_help = "\
+Without --dataset the built-in synthetic dataset (data/synthetic, synthesised on first use) is \
+used. Flags given on the command line override config.toml values; with --resume the run's own \
+config.toml is read and training continues from its last checkpoint, its pseudo-label store \
+and metrics.csv. Ctrl-C stops the run cleanly: the learner checkpoints the last finished \
+iteration and every process exits.")]
+pub struct Args {
+    /// Run learner, actor and reward scoring in this process.
+    #[arg(long)]
+    pub single_process: bool,
+    /// The dataset folder (default: data/synthetic, synthesised when absent).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The run folder to write (default: runs/train-<date>-<time>).
+    #[arg(long, value_name = "RUN")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// A TOML file with `[train]` and `[reward]` settings (see a run's config.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Actor processes.
+    #[arg(long, default_value_t = 2)]
+    pub actors: usize,
+    /// How the processes talk.
+    #[arg(long, value_enum, default_value_t = Transport::Shm)]
+    pub transport: Transport,
+    /// Training iterations (total, including resumed ones).
+    #[arg(long)]
+    pub iterations: Option<u64>,
+    /// Seed of every random draw.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Evaluate the pseudo masks against gt/ after iteration 1 and every N iterations
+    /// (0 = only at the end). Evaluation never feeds back into training.
+    #[arg(long, value_name = "N")]
+    pub eval_every: Option<u64>,
+    /// Stop after this many minutes of training (the final checkpoint, evaluation and plots
+    /// follow).
+    #[arg(long)]
+    pub max_minutes: Option<f64>,
+    /// libtorch threads per process (0 = its default).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// How many iterations the rollouts may run ahead of the updates.
+    #[arg(long)]
+    pub max_policy_lag: Option<u64>,
+    /// Reward rule: or, and, geometric-only, semantic-only (the default). The geometric rules
+    /// run the centre field of --center-field.
+    #[arg(long)]
+    pub reward_rule: Option<String>,
+    /// Centre-field checkpoint for the geometric rules (default: the `small` checkpoint
+    /// shipped in assets/center_field/).
+    #[arg(long, value_name = "CKPT")]
+    pub center_field: Option<PathBuf>,
+    /// Seconds an actor may hold a task before it is issued again.
+    #[arg(long, default_value_t = 120.0)]
+    pub task_deadline_s: f64,
+}
+
+/// The run's config.toml.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The dataset folder.
+    pub dataset: PathBuf,
+    /// The training loop.
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// The reward scoring core.
+    #[serde(default = "default_reward")]
+    pub reward: ScoringConfig,
+}
+
+/// The reward section's default: the reference's scoring with the semantic-only rule (the
+/// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
+fn default_reward() -> ScoringConfig {
+    ScoringConfig {
+        rule: RewardRule::SemanticOnly,
+        ..ScoringConfig::default()
+    }
+}
+
+/// A partial config file: every section optional.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    dataset: Option<PathBuf>,
+    #[serde(default)]
+    train: Option<TrainConfig>,
+    #[serde(default)]
+    reward: Option<ScoringConfig>,
+}
+
+fn read_toml(path: &Path) -> anyhow::Result<ConfigFile> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("{}: invalid configuration", path.display()))
+}
+
+
+/// The effective configuration of a run from the flags, `--config` and (with `--resume`)
+/// the run's own config.toml.
+fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
+    let run_config = out.join("config.toml");
+    let file = if args.resume {
+        if !run_config.is_file() {
+            bail!(
+                "--resume: {} does not exist (is {} a run folder?)",
+                run_config.display(),
+                out.display()
+            );
+        }
+        Some(read_toml(&run_config)?)
+    } else {
+        args.config.as_deref().map(read_toml).transpose()?
+    };
+    let (file_dataset, train, reward) = match file {
+        Some(f) => (f.dataset, f.train, f.reward),
+        None => (None, None, None),
+    };
+    let dataset = match (&args.dataset, file_dataset) {
+        (Some(d), _) => d.clone(),
+        (None, Some(d)) => d,
+        (None, None) => PathBuf::from(DEFAULT_DATASET),
+    };
+    let mut config = RunConfig {
+        dataset,
+        train: train.unwrap_or_default(),
+        reward: reward.unwrap_or_else(default_reward),
+    };
+    if let Some(n) = args.iterations {
+        config.train.iterations = n;
+    }
+    if let Some(s) = args.seed {
+        config.train.seed = s;
+    }
+    if let Some(e) = args.eval_every {
+        config.train.eval_every = e;
+    }
+    if let Some(m) = args.max_minutes {
+        config.train.max_seconds = m * 60.0;
+    }
+    if let Some(t) = args.threads {
+        config.train.threads = t;
+    }
+    if let Some(lag) = args.max_policy_lag {
+        config.train.max_policy_lag = lag;
+    }
+    if let Some(rule) = &args.reward_rule {
+        config.reward.rule = rule
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--reward-rule: {e}"))?;
+    }
+    Ok(config)
+}
+
+
+/// Runs the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let out = args.out.clone().unwrap_or_else(default_run_dir);
+    let config = effective_config(&args, &out)?;
+    let run_config = out.join("config.toml");
+    if !args.resume && run_config.exists() {
+        bail!(
+            "{} already holds a run (config.toml exists): pass --resume to continue it, or \
+             choose another --out",
+            out.display()
+        );
+    }
+    if !config.dataset.join("dataset.toml").is_file() {
+        if config.dataset == Path::new(DEFAULT_DATASET) {
+            eprintln!("no dataset at {DEFAULT_DATASET}: synthesising the built-in one");
+            super::synth::run(super::synth::Command::Scenes(
+                super::synth::ScenesArgs::default_at(PathBuf::from(DEFAULT_DATASET)),
+            ))?;
+        } else {
+            bail!(
+                "{} is not a dataset (no dataset.toml); make one with `foundobj synth scenes` \
+                 or `foundobj prepare`",
+                config.dataset.display()
+            );
+        }
+    }
+    let dataset = Dataset::open(&config.dataset)
+        .with_context(|| format!("opening dataset {}", config.dataset.display()))?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let text = toml::to_string(&config).context("encoding config.toml")?;
+    foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
+    if args.single_process {
+        single::run(&args, &out, &config, dataset)
+    } else {
+        supervise::run(&args, &out, &config)
+    }
+}
+
+/// `runs/train-YYYYMMDD-HHMMSS` (UTC).
+fn default_run_dir() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rest) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    PathBuf::from(format!(
+        "runs/train-{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rest / 3600,
+        rest / 60 % 60,
+        rest % 60
+    ))
+}
