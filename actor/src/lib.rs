@@ -10,9 +10,12 @@
 pub mod augment;
 pub mod error;
 pub mod prepared;
+pub mod remote;
 pub mod reward;
 pub mod rollout;
 pub mod trajectory;
+pub mod wire;
+pub mod worker;
 
 pub use augment::Augmentation;
 pub use error::{ActorError, Result};

@@ -6,8 +6,8 @@
 //! from the caller's `ChaCha8Rng`, so a rollout is reproducible from a seed.
 
 use foundobj_models::policy::{PolicyNet, bernoulli_log_prob, categorical_log_prob};
-use rand::Rng;
 use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
@@ -95,7 +95,8 @@ fn to_vec(t: &Tensor) -> Vec<f32> {
         .expect("a float tensor converts to Vec<f32>")
 }
 
-/// Samples trajectories over `scenes` with `policy`, scoring merged regions with `scorer`.
+/// Samples trajectories over `scenes` with `policy`, scoring merged regions with `scorer`:
+/// [`select_anchors`], [`sample_trajectories`] and [`finish_batch`] in one.
 pub fn rollout(
     policy: &PolicyNet,
     scenes: &[RolloutScene<'_>],
@@ -103,6 +104,65 @@ pub fn rollout(
     config: &RolloutConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<RolloutBatch> {
+    let prepared: Vec<&PreparedScene> = scenes.iter().map(|s| s.prepared).collect();
+    let anchors = select_anchors(&prepared, config, rng);
+    let sampled = sample_trajectories(policy, scenes, &anchors, scorer, config, rng)?;
+    Ok(finish_batch(sampled, config, rng))
+}
+
+/// The anchors of one batch (REFERENCE §2.3): `config.trajectories` of the scenes'
+/// label-free "possible" superpoints, drawn without replacement (all of them when fewer), as
+/// `(scene index, superpoint)`.
+pub fn select_anchors(
+    scenes: &[&PreparedScene],
+    config: &RolloutConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, u32)> {
+    let anchors: Vec<(usize, u32)> = scenes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, s)| s.possible_ids().into_iter().map(move |a| (i, a)))
+        .collect();
+    if anchors.len() > config.trajectories {
+        sample(rng, anchors.len(), config.trajectories)
+            .into_iter()
+            .map(|i| anchors[i])
+            .collect()
+    } else {
+        anchors
+    }
+}
+
+/// Trajectories grown from given anchors, before any is dropped.
+#[derive(Debug, Clone, Default)]
+pub struct Sampled {
+    /// One trajectory per anchor whose environment was large enough, in anchor order.
+    pub trajectories: Vec<Trajectory>,
+    /// Anchors skipped because their environment was too small.
+    pub skipped: usize,
+    /// Candidates sent to the scorer.
+    pub candidates_scored: usize,
+}
+
+impl Sampled {
+    /// Appends `other` (its trajectories after these).
+    pub fn extend(&mut self, other: Sampled) {
+        self.trajectories.extend(other.trajectories);
+        self.skipped += other.skipped;
+        self.candidates_scored += other.candidates_scored;
+    }
+}
+
+/// Samples one trajectory from each anchor `(scene index, superpoint)` of `anchors` with
+/// `policy`, scoring merged regions with `scorer`. Nothing is dropped here.
+pub fn sample_trajectories(
+    policy: &PolicyNet,
+    scenes: &[RolloutScene<'_>],
+    anchors: &[(usize, u32)],
+    scorer: &dyn RewardScorer,
+    config: &RolloutConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<Sampled> {
     if config.max_steps == 0 {
         return Err(ActorError::Invalid("rollout: max_steps must be ≥ 1".into()));
     }
@@ -117,31 +177,36 @@ pub fn rollout(
             )));
         }
     }
-    tch::no_grad(|| rollout_inner(policy, scenes, scorer, config, rng))
+    for &(scene, anchor) in anchors {
+        let Some(s) = scenes.get(scene) else {
+            return Err(ActorError::Invalid(format!(
+                "anchor of scene index {scene}, but the batch has {} scene(s)",
+                scenes.len()
+            )));
+        };
+        if anchor as usize >= s.prepared.num_superpoints() {
+            return Err(ActorError::Invalid(format!(
+                "scene {}: anchor {anchor} out of range (the scene has {} superpoints)",
+                s.prepared.name,
+                s.prepared.num_superpoints()
+            )));
+        }
+    }
+    tch::no_grad(|| sample_inner(policy, scenes, anchors, scorer, config, rng))
 }
 
-fn rollout_inner(
+fn sample_inner(
     policy: &PolicyNet,
     scenes: &[RolloutScene<'_>],
+    anchors: &[(usize, u32)],
     scorer: &dyn RewardScorer,
     config: &RolloutConfig,
     rng: &mut ChaCha8Rng,
-) -> Result<RolloutBatch> {
+) -> Result<Sampled> {
     let pc = *policy.config();
-    let mut anchors: Vec<(usize, u32)> = scenes
-        .iter()
-        .enumerate()
-        .flat_map(|(i, s)| s.prepared.possible_ids().into_iter().map(move |a| (i, a)))
-        .collect();
-    if anchors.len() > config.trajectories {
-        anchors = sample(rng, anchors.len(), config.trajectories)
-            .into_iter()
-            .map(|i| anchors[i])
-            .collect();
-    }
     let mut skipped = 0;
     let mut live: Vec<Live> = Vec::new();
-    for (scene, anchor) in anchors {
+    for &(scene, anchor) in anchors {
         let env = scenes[scene]
             .prepared
             .environment(anchor, config.env_radius);
@@ -163,9 +228,9 @@ fn rollout_inner(
             done: false,
         });
     }
-    let mut batch = RolloutBatch {
+    let mut batch = Sampled {
         skipped,
-        ..RolloutBatch::default()
+        ..Sampled::default()
     };
     if live.is_empty() {
         return Ok(batch);
@@ -325,7 +390,7 @@ fn rollout_inner(
         }
     }
 
-    let trajectories: Vec<Trajectory> = live
+    batch.trajectories = live
         .into_iter()
         .map(|t| Trajectory {
             scene: t.scene,
@@ -338,6 +403,43 @@ fn rollout_inner(
             verdict: t.verdict,
         })
         .collect();
+    Ok(batch)
+}
+
+/// One rollout task: a trajectory from each of `anchors` of one scene, sampled from `seed`.
+/// The learner's in-process rollouts and the actor processes both run tasks through here, so
+/// that the same task gives the same trajectories wherever it runs.
+pub fn run_task(
+    policy: &PolicyNet,
+    prepared: &PreparedScene,
+    features: &Tensor,
+    anchors: &[u32],
+    seed: u64,
+    scorer: &dyn RewardScorer,
+    config: &RolloutConfig,
+) -> Result<Sampled> {
+    let scenes = [RolloutScene { prepared, features }];
+    let anchors: Vec<(usize, u32)> = anchors.iter().map(|&a| (0, a)).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    sample_trajectories(policy, &scenes, &anchors, scorer, config, &mut rng)
+}
+
+/// Closes a batch: the statistics over every sampled trajectory, then failed trajectories
+/// dropped with probability `drop_failed_probability` while more than `min_kept` remain.
+pub fn finish_batch(
+    sampled: Sampled,
+    config: &RolloutConfig,
+    rng: &mut ChaCha8Rng,
+) -> RolloutBatch {
+    let trajectories = sampled.trajectories;
+    let mut batch = RolloutBatch {
+        skipped: sampled.skipped,
+        candidates_scored: sampled.candidates_scored,
+        ..RolloutBatch::default()
+    };
+    if trajectories.is_empty() {
+        return batch;
+    }
     batch.sampled = trajectories.len();
     batch.successes = trajectories.iter().filter(|t| t.success()).count();
     batch.mean_length =
@@ -358,7 +460,7 @@ fn rollout_inner(
         }
         batch.trajectories.push(t);
     }
-    Ok(batch)
+    batch
 }
 
 /// Rows `ids` of `features`.

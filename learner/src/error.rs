@@ -25,6 +25,9 @@ pub enum LearnerError {
     /// A rollout failed.
     #[error(transparent)]
     Actor(#[from] foundobj_actor::ActorError),
+    /// A transport could not be set up or failed (listening, serving).
+    #[error("transport: {0}")]
+    Transport(String),
     /// libtorch refused something (saving or loading weights).
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

@@ -8,11 +8,13 @@ pub mod gae;
 pub mod memory;
 pub mod ppo;
 pub mod pseudo;
+pub mod server;
 pub mod update;
 
 pub use error::{LearnerError, Result};
 pub mod auxiliary;
 pub mod checkpoint;
+pub mod iteration;
 pub mod metrics;
 pub mod plots;
 pub mod predictions;

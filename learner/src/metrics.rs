@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use crate::error::{LearnerError, Result};
 
 /// The columns of `metrics.csv`, in order.
-pub const COLUMNS: [&str; 33] = [
+pub const COLUMNS: [&str; 41] = [
     "iteration",
     "elapsed_s",
     "scenes",
+    "tasks",
     "trajectories",
     "kept_trajectories",
     "skipped_anchors",
@@ -40,6 +41,13 @@ pub const COLUMNS: [&str; 33] = [
     "agent_ap",
     "agent_ap50",
     "agent_ap25",
+    "lag_min",
+    "lag_mean",
+    "lag_max",
+    "tasks_reissued",
+    "submissions_duplicate",
+    "submissions_rejected",
+    "actors",
 ];
 
 /// One row: a value (or nothing) per column of [`COLUMNS`].

@@ -83,6 +83,19 @@ pub struct ScenesArgs {
     pub force: bool,
 }
 
+impl ScenesArgs {
+    /// The defaults of `foundobj synth scenes --out OUT`.
+    pub fn default_at(out: PathBuf) -> Self {
+        #[derive(clap::Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            args: ScenesArgs,
+        }
+        let out = out.to_string_lossy().to_string();
+        <Wrapper as clap::Parser>::parse_from(["synth-scenes", "--out", &out]).args
+    }
+}
+
 /// Runs `foundobj synth …`.
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {

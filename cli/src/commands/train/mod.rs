@@ -135,7 +135,6 @@ fn read_toml(path: &Path) -> anyhow::Result<ConfigFile> {
     toml::from_str(&text).with_context(|| format!("{}: invalid configuration", path.display()))
 }
 
-
 /// The effective configuration of a run from the flags, `--config` and (with `--resume`)
 /// the run's own config.toml.
 fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
@@ -191,7 +190,6 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
     }
     Ok(config)
 }
-
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {

@@ -1,0 +1,309 @@
+//! The actor process (DESIGN §1): joins the learner, pulls rollout tasks, keeps the policy
+//! versions its tasks name, rebuilds each task's prepared scene from the shared dataset and
+//! the task's augmentation seed, samples trajectories with [`run_task`] while a reward server
+//! scores the candidates, and submits the compact records. It keeps nothing that cannot be
+//! rebuilt: kill it at any moment and the learner re-issues its task.
+
+pub mod link;
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use foundobj_core::Scene;
+use foundobj_core::dataset::Dataset;
+use foundobj_models::policy::{PolicyConfig, PolicyNet};
+use foundobj_proto::arrays::u32_values;
+use foundobj_proto::v1 as pb;
+use reward_server::client::RewardClient;
+use serde::Deserialize;
+use tch::Device;
+use tch::nn::VarStore;
+
+use crate::remote::RemoteScorer;
+use crate::rollout::run_task;
+use crate::wire::{features_from_record, trajectory_record};
+use crate::{ActorError, PrepareConfig, PreparedScene, Result, RolloutConfig};
+use link::LearnerLink;
+
+/// What the actor needs of the run's training configuration (the learner's `TrainConfig`
+/// TOML; other sections are ignored).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default)]
+pub struct ActorConfig {
+    /// libtorch threads (0 = its default).
+    pub threads: usize,
+    /// Scene preparation and augmentation.
+    pub prepare: PrepareConfig,
+    /// Rollouts.
+    pub rollout: RolloutConfig,
+    /// Policy sizes.
+    pub policy: PolicyConfig,
+}
+
+/// How an actor runs.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// The learner's address.
+    pub learner: String,
+    /// The reward server's address (default: the one the learner names).
+    pub reward: Option<String>,
+    /// The dataset folder (default: the one the learner names).
+    pub dataset: Option<PathBuf>,
+    /// The actor id (unique in the run).
+    pub id: String,
+    /// libtorch threads (0 = the run's setting).
+    pub threads: usize,
+    /// Give up when the learner or the reward server cannot be reached for this long.
+    pub give_up_after: Duration,
+}
+
+/// What an actor did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WorkerSummary {
+    /// Tasks rolled out and accepted.
+    pub tasks: u64,
+    /// Trajectories in them.
+    pub trajectories: u64,
+    /// Submissions the learner refused (duplicates after a re-issue, mostly).
+    pub refused: u64,
+}
+
+/// A fresh number per process start.
+fn incarnation() -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    nanos ^ (u64::from(std::process::id()) << 40)
+}
+
+/// Retries `f` on `Unavailable` errors with exponential backoff (50 ms … 2 s) until
+/// `give_up_after` has passed since the first failure.
+fn with_retry<T, F: std::future::Future<Output = Result<T>>>(
+    runtime: &tokio::runtime::Runtime,
+    give_up_after: Duration,
+    what: &str,
+    mut f: impl FnMut() -> F,
+) -> Result<T> {
+    let start = Instant::now();
+    let mut backoff = Duration::from_millis(50);
+    loop {
+        match runtime.block_on(f()) {
+            Err(ActorError::Unavailable(e)) if start.elapsed() < give_up_after => {
+                tracing::warn!(error = %e, retry_in_ms = backoff.as_millis() as u64, "{what}");
+                std::thread::sleep(backoff);
+                backoff = (backoff * 2).min(Duration::from_secs(2));
+            }
+            other => return other,
+        }
+    }
+}
+
+/// Runs an actor until the learner says the run is over or `stop` is set.
+pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .thread_name("actor-io")
+        .build()
+        .map_err(|e| ActorError::Unavailable(format!("tokio runtime: {e}")))?;
+    let give_up = options.give_up_after;
+    let incarnation = incarnation();
+    let link = with_retry(&runtime, give_up, "connecting to the learner", || {
+        LearnerLink::connect(&options.learner, Duration::from_secs(5))
+    })?;
+    let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default();
+    let join = with_retry(&runtime, give_up, "joining the learner", || {
+        let mut link = link.clone();
+        let request = pb::JoinRequest {
+            actor_id: options.id.clone(),
+            hostname: hostname.clone(),
+            threads: options.threads as u32,
+            incarnation,
+        };
+        async move { link.join(request).await }
+    })?;
+    let config: ActorConfig = toml::from_str(&join.config_toml)
+        .map_err(|e| ActorError::Invalid(format!("the learner's configuration: {e}")))?;
+    let threads = if options.threads > 0 {
+        options.threads
+    } else {
+        config.threads
+    };
+    if threads > 0 {
+        tch::set_num_threads(threads as i32);
+    }
+    {
+        let _guard = runtime.enter();
+        link.watch(&options.id);
+    }
+    let reward_address = options
+        .reward
+        .clone()
+        .unwrap_or_else(|| join.reward_address.clone());
+    if reward_address.is_empty() {
+        return Err(ActorError::Invalid(
+            "no reward server: pass one, or start the learner with one".into(),
+        ));
+    }
+    let reward = with_retry(
+        &runtime,
+        give_up,
+        "connecting to the reward server",
+        || async {
+            RewardClient::connect(&reward_address, Duration::from_secs(60), 1 << 30)
+                .await
+                .map_err(|e| ActorError::Unavailable(e.to_string()))
+        },
+    )?;
+    let dataset_dir = options
+        .dataset
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&join.dataset));
+    let dataset = Dataset::open(&dataset_dir)
+        .map_err(|e| ActorError::Invalid(format!("dataset {}: {e}", dataset_dir.display())))?;
+    tracing::info!(actor = %options.id, run = %join.run_id, reward = %reward_address, dataset = %dataset_dir.display(), "joined");
+    let scorer = RemoteScorer::new(reward.clone(), runtime.handle().clone());
+    let mut worker = Worker {
+        config,
+        dataset,
+        policies: BTreeMap::new(),
+        scenes: HashMap::new(),
+        on_reward_server: HashSet::new(),
+        reward,
+    };
+    let mut summary = WorkerSummary::default();
+    while !stop.load(Ordering::Acquire) {
+        let request = pb::NextTaskRequest {
+            actor_id: options.id.clone(),
+            incarnation,
+            wait_ms: 2000,
+        };
+        let response = with_retry(&runtime, give_up, "asking for a task", || {
+            let mut link = link.clone();
+            let request = request.clone();
+            async move { link.next_task(request).await }
+        })?;
+        use pb::next_task_response::Result as R;
+        let task = match response.result {
+            Some(R::Task(t)) => t,
+            Some(R::Wait(_)) | None => continue,
+            Some(R::Finished(_)) => break,
+        };
+        let started = Instant::now();
+        let policy_version = task.policy_version;
+        if !worker.policies.contains_key(&policy_version) {
+            let weights = with_retry(&runtime, give_up, "fetching the policy", || {
+                let mut link = link.clone();
+                async move { link.policy(policy_version, Duration::from_secs(5)).await }
+            });
+            match weights {
+                Ok(w) => worker.add_policy(policy_version, &w)?,
+                Err(ActorError::NotFound(e)) => {
+                    tracing::warn!(task = task.task_id, error = %e, "task skipped");
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        let sampled = worker.roll_out(&task, &scorer, &runtime)?;
+        let batch = pb::TrajectoryBatch {
+            task_id: task.task_id,
+            actor_id: options.id.clone(),
+            policy_version,
+            trajectories: sampled.trajectories.iter().map(trajectory_record).collect(),
+            incarnation,
+            skipped: sampled.skipped as u32,
+            candidates_scored: sampled.candidates_scored as u32,
+            seconds: started.elapsed().as_secs_f64(),
+        };
+        let ack = with_retry(&runtime, give_up, "submitting trajectories", || {
+            let mut link = link.clone();
+            let batch = batch.clone();
+            async move { link.submit(batch).await }
+        })?;
+        if ack.accepted {
+            summary.tasks += 1;
+            summary.trajectories += batch.trajectories.len() as u64;
+        } else {
+            summary.refused += 1;
+            tracing::warn!(task = task.task_id, reason = %ack.reason, "submission refused");
+        }
+    }
+    tracing::info!(actor = %options.id, tasks = summary.tasks, trajectories = summary.trajectories, "actor done");
+    Ok(summary)
+}
+
+/// The actor's caches: policy versions, scenes, scenes known to the reward server.
+struct Worker {
+    config: ActorConfig,
+    dataset: Dataset,
+    policies: BTreeMap<u64, (VarStore, PolicyNet)>,
+    scenes: HashMap<String, Scene>,
+    on_reward_server: HashSet<String>,
+    reward: RewardClient,
+}
+
+impl Worker {
+    fn add_policy(&mut self, version: u64, weights: &[u8]) -> Result<()> {
+        let vars = VarStore::new(Device::Cpu);
+        let policy = PolicyNet::new(&(vars.root() / "policy"), self.config.policy);
+        foundobj_models::weights::load(&vars, "policy.", weights)
+            .map_err(|e| ActorError::Invalid(format!("policy version {version}: {e}")))?;
+        self.policies.insert(version, (vars, policy));
+        while self.policies.len() > 3 {
+            self.policies.pop_first();
+        }
+        Ok(())
+    }
+
+    fn roll_out(
+        &mut self,
+        task: &pb::RolloutTask,
+        scorer: &RemoteScorer,
+        runtime: &tokio::runtime::Runtime,
+    ) -> Result<crate::rollout::Sampled> {
+        let id = &task.scene_id;
+        if !self.scenes.contains_key(id) {
+            let scene = self.dataset.load_scene(id).map_err(|e| {
+                ActorError::Invalid(format!("task {}: scene {id}: {e}", task.task_id))
+            })?;
+            self.scenes.insert(id.clone(), scene);
+        }
+        if !self.on_reward_server.contains(id) {
+            let mut reward = self.reward.clone();
+            runtime
+                .block_on(reward.load_scene(pb::LoadSceneRequest {
+                    scene_id: id.clone(),
+                    ..Default::default()
+                }))
+                .map_err(|e| ActorError::Scorer(format!("loading scene {id}: {e}")))?;
+            self.on_reward_server.insert(id.clone());
+        }
+        let prepared =
+            PreparedScene::new(&self.scenes[id], task.augment_seed, &self.config.prepare)?;
+        let (_, policy) = &self.policies[&task.policy_version];
+        let dim = policy.config().dim as usize;
+        if task.feature_dim as usize != dim {
+            return Err(ActorError::Invalid(format!(
+                "task {}: features of dimension {}, the policy takes {dim}",
+                task.task_id, task.feature_dim
+            )));
+        }
+        let features = features_from_record(&task.features, prepared.num_superpoints(), dim)?;
+        let anchors = u32_values(&task.anchors)
+            .ok_or_else(|| ActorError::Invalid(format!("task {}: ragged anchors", task.task_id)))?;
+        run_task(
+            policy,
+            &prepared,
+            &features,
+            &anchors,
+            task.seed,
+            scorer,
+            &self.config.rollout,
+        )
+    }
+}

@@ -1,0 +1,65 @@
+//! `actor`: a rollout worker of a distributed run (see `--help`).
+
+#[path = "../process.rs"]
+mod process;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Parser;
+use foundobj_actor::worker::{WorkerOptions, run};
+
+/// Joins a learner, pulls rollout tasks, samples trajectories with the seed and merge
+/// policies, has a reward server score the candidates, and submits the trajectories.
+/// Stateless: kill it at any time and its task is issued again.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// The learner: `http://HOST:PORT` (gRPC) or `shm://NAME`.
+    #[arg(long)]
+    learner: String,
+    /// The reward server: `http://HOST:PORT` or `shm://NAME` (default: the learner's).
+    #[arg(long)]
+    reward: Option<String>,
+    /// The dataset folder (default: the path the learner names).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Actor id, unique in the run (default: `HOSTNAME-PID`).
+    #[arg(long)]
+    id: Option<String>,
+    /// libtorch threads (0 = the run's setting).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Exit with an error when the learner or the reward server cannot be reached for this
+    /// many seconds.
+    #[arg(long, default_value_t = 60.0)]
+    give_up_after_s: f64,
+}
+
+fn main() -> anyhow::Result<()> {
+    process::init_tracing();
+    let args = Args::parse();
+    let stop = process::stop_on_signals()?;
+    let id = args.id.unwrap_or_else(|| {
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|h| h.trim().to_string())
+            .unwrap_or_else(|_| "actor".into());
+        format!("{host}-{}", std::process::id())
+    });
+    let summary = run(
+        &WorkerOptions {
+            learner: args.learner,
+            reward: args.reward,
+            dataset: args.dataset,
+            id,
+            threads: args.threads,
+            give_up_after: Duration::from_secs_f64(args.give_up_after_s.max(0.0)),
+        },
+        &stop,
+    )?;
+    println!(
+        "tasks {} trajectories {} refused {}",
+        summary.tasks, summary.trajectories, summary.refused
+    );
+    Ok(())
+}

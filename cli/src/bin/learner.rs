@@ -1,0 +1,134 @@
+//! `learner`: the learner process of a distributed run (see `--help`).
+
+#[path = "../process.rs"]
+mod process;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use foundobj_learner::server::{ServeOptions, serve};
+use foundobj_learner::train::TrainConfig;
+use serde::{Deserialize, Serialize};
+
+/// Owns the backbone, the policies, PPO, the pseudo-label store and checkpoints of a run,
+/// and hands rollout tasks to actor processes over gRPC (`HOST:PORT`) and/or iceoryx2 shared
+/// memory (`shm://NAME`). Prints `listening grpc://ADDR` / `listening shm://NAME` on stdout.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// The dataset folder (actors read the same one).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// The run folder (config.toml, checkpoints/, pseudo/, metrics.csv, status.json).
+    #[arg(long)]
+    run: PathBuf,
+    /// Where to listen: `127.0.0.1:PORT` (gRPC; port 0 picks one) or `shm://NAME`; repeat
+    /// to serve both.
+    #[arg(long, required = true)]
+    listen: Vec<String>,
+    /// The reward server actors should use, unless they are given one.
+    #[arg(long, default_value = "")]
+    reward: String,
+    /// Training configuration: the `[train]` section of a run's config.toml, or a file of
+    /// `TrainConfig` fields at top level.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Continue the run in --run from its last checkpoint (with its own config.toml).
+    #[arg(long)]
+    resume: bool,
+    /// Training iterations (total, including resumed ones).
+    #[arg(long)]
+    iterations: Option<u64>,
+    /// Seed of every random draw.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Wait for this many actors to join before the first iteration.
+    #[arg(long, default_value_t = 0)]
+    actors_expected: usize,
+    /// Seconds an actor may hold a task before it is issued again.
+    #[arg(long, default_value_t = 120.0)]
+    task_deadline_s: f64,
+}
+
+/// The part of a run's config.toml the learner reads and writes.
+#[derive(Debug, Serialize, Deserialize)]
+struct RunFile {
+    dataset: Option<PathBuf>,
+    train: Option<TrainConfig>,
+}
+
+fn read_config(path: &std::path::Path) -> anyhow::Result<(Option<PathBuf>, TrainConfig)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let value: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
+    if value.contains_key("train") {
+        let file: RunFile = toml::from_str(&text)
+            .with_context(|| format!("{}: invalid run configuration", path.display()))?;
+        Ok((file.dataset, file.train.unwrap_or_default()))
+    } else {
+        let train: TrainConfig = toml::from_str(&text)
+            .with_context(|| format!("{}: invalid training configuration", path.display()))?;
+        Ok((None, train))
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    process::init_tracing();
+    let args = Args::parse();
+    let stop = process::stop_on_signals()?;
+    let run_config = args.run.join("config.toml");
+    let (file_dataset, mut train) = if args.resume && run_config.is_file() {
+        read_config(&run_config)?
+    } else if let Some(path) = &args.config {
+        read_config(path)?
+    } else if run_config.is_file() {
+        read_config(&run_config)?
+    } else {
+        (None, TrainConfig::default())
+    };
+    if let Some(n) = args.iterations {
+        train.iterations = n;
+    }
+    if let Some(s) = args.seed {
+        train.seed = s;
+    }
+    let dataset = args
+        .dataset
+        .clone()
+        .or(file_dataset)
+        .context("--dataset is required (or a config.toml in --run that names one)")?;
+    std::fs::create_dir_all(&args.run)
+        .with_context(|| format!("creating {}", args.run.display()))?;
+    if !run_config.is_file() {
+        let text = toml::to_string(&RunFile {
+            dataset: Some(dataset.clone()),
+            train: Some(train.clone()),
+        })?;
+        foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
+    }
+    let result = serve(
+        ServeOptions {
+            dataset,
+            run: args.run.clone(),
+            config: train,
+            listen: args.listen.clone(),
+            reward: args.reward.clone(),
+            resume: args.resume,
+            task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
+            actors_expected: args.actors_expected,
+        },
+        stop,
+    )?;
+    if let Some(r) = result {
+        tracing::info!(
+            ap = r.pseudo.ap,
+            ap50 = r.pseudo.ap50,
+            ap25 = r.pseudo.ap25,
+            "pseudo masks evaluated"
+        );
+    }
+    Ok(())
+}

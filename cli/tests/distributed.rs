@@ -1,0 +1,218 @@
+//! The distributed run as real processes: `foundobj train` starts a reward server, the
+//! learner and two actors, over shared memory and over loopback gRPC; one actor is killed
+//! with SIGKILL mid-run and must be restarted, and at the end every trajectory the learner
+//! accepted is counted exactly once in metrics.csv. With one actor and a fixed seed, the
+//! distributed run gives the metrics of `--single-process`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use serde_json::Value;
+
+fn foundobj() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_foundobj"))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Small batches and few trajectories: an iteration takes about a second.
+const CONFIG: &str = r#"
+[train]
+scenes_per_batch = 2
+checkpoint_every = 2
+threads = 1
+
+[train.rollout]
+trajectories = 12
+min_kept = 4
+"#;
+
+fn dataset(dir: &Path) -> PathBuf {
+    let out = dir.join("ds");
+    let status = foundobj()
+        .args([
+            "synth",
+            "scenes",
+            "--out",
+            s(&out),
+            "--scenes",
+            "2",
+            "--seed",
+            "3",
+        ])
+        .args(["--min-points", "12000", "--max-points", "16000"])
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    std::fs::write(dir.join("cfg.toml"), CONFIG).unwrap();
+    out
+}
+
+fn json(path: &Path) -> Option<Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// metrics.csv as (header, rows).
+fn metrics(run: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+fn column(run: &Path, name: &str) -> Vec<String> {
+    let (header, rows) = metrics(run);
+    let i = header.iter().position(|h| h == name).unwrap();
+    rows.into_iter().map(|r| r[i].clone()).collect()
+}
+
+fn kill_an_actor_mid_run(transport: &str) {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let run = tmp.path().join("run");
+    let iterations = 6;
+    let mut child = foundobj()
+        .args(["train", "--dataset", s(&ds), "--out", s(&run)])
+        .args(["--config", s(&tmp.path().join("cfg.toml"))])
+        .args(["--iterations", &iterations.to_string(), "--actors", "2"])
+        .args(["--transport", transport, "--task-deadline-s", "20"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way, then kill one actor.
+    let start = Instant::now();
+    let victim = loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(180),
+            "the run did not start"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "foundobj train exited early"
+        );
+        let it = json(&run.join("status.json"))
+            .and_then(|s| s["iteration"].as_u64())
+            .unwrap_or(0);
+        if it >= 1
+            && let Some(p) = json(&run.join("processes.json"))
+            && let Some(pid) = p["actors"][0].as_u64()
+        {
+            break pid;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    kill(Pid::from_raw(victim as i32), Signal::SIGKILL).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "foundobj train failed:\n{stderr}");
+    assert!(
+        stderr.contains("actor-0 exited"),
+        "no restart reported:\n{stderr}"
+    );
+
+    let summary = json(&run.join("summary.json")).unwrap();
+    assert!(
+        summary["actor_restarts"].as_u64().unwrap() >= 1,
+        "{summary}"
+    );
+    let status = &summary["status"];
+    assert_eq!(status["iteration"], iterations);
+    assert_eq!(status["state"], "done");
+    // Every iteration is there once, each with all its tasks' trajectories.
+    let its = column(&run, "iteration");
+    let expected: Vec<String> = (1..=iterations).map(|i| i.to_string()).collect();
+    assert_eq!(its, expected);
+    let sampled: u64 = column(&run, "trajectories")
+        .iter()
+        .map(|v| v.parse::<u64>().unwrap())
+        .sum();
+    // Trajectories accepted from actors = trajectories the iterations used: a lost task would
+    // stall its iteration, a double-counted one would make the left side larger.
+    assert_eq!(status["trajectories_received"].as_u64().unwrap(), sampled);
+    assert!(sampled > 0);
+    for (tasks, skipped) in column(&run, "tasks")
+        .iter()
+        .zip(column(&run, "skipped_anchors"))
+    {
+        assert_eq!(tasks, "2");
+        assert!(!skipped.is_empty());
+    }
+    // The run folder is complete and the processes are gone.
+    assert!(run.join("checkpoints/state.json").is_file());
+    assert!(run.join("eval.json").is_file());
+    assert!(!run.join("processes.json").exists());
+    assert!(kill(Pid::from_raw(victim as i32), None).is_err());
+}
+
+#[test]
+fn shared_memory_run_survives_a_killed_actor() {
+    kill_an_actor_mid_run("shm");
+}
+
+#[test]
+fn grpc_run_survives_a_killed_actor() {
+    kill_an_actor_mid_run("grpc");
+}
+
+#[test]
+fn one_actor_gives_the_single_process_metrics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let cfg = tmp.path().join("cfg.toml");
+    let train = |out: &Path, extra: &[&str]| {
+        let o = foundobj()
+            .args([
+                "train",
+                "--dataset",
+                s(&ds),
+                "--out",
+                s(out),
+                "--config",
+                s(&cfg),
+            ])
+            .args(["--iterations", "3", "--seed", "11"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let single = tmp.path().join("single");
+    let distributed = tmp.path().join("distributed");
+    train(&single, &["--single-process"]);
+    train(&distributed, &["--actors", "1"]);
+    for name in [
+        "iteration",
+        "tasks",
+        "trajectories",
+        "kept_trajectories",
+        "skipped_anchors",
+        "success_rate",
+        "mean_return",
+        "candidates_scored",
+        "loss",
+        "loss_surrogate",
+        "loss_critic",
+        "entropy_seed",
+        "entropy_merge",
+        "approx_kl",
+        "pseudo_masks",
+        "pseudo_ap50",
+    ] {
+        assert_eq!(
+            column(&single, name),
+            column(&distributed, name),
+            "metrics.csv column {name} differs"
+        );
+    }
+    assert_eq!(column(&distributed, "lag_max"), ["0", "1", "1"]);
+}

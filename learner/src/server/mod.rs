@@ -1,0 +1,399 @@
+//! The learner process of a distributed run (DESIGN §1–2): [`serve`] runs the learner's
+//! iterations ([`crate::iteration`]) with their tasks rolled out by actor processes that
+//! call `LearnerService` over gRPC and/or shared memory.
+//!
+//! Per iteration the plan's tasks go into the [`tasks::TaskBook`]; actors take them
+//! ([`service::LearnerState::next_task`]), roll out with the policy version the task names
+//! (the learner keeps the last `max_policy_lag + 2` versions), and submit; accepted results
+//! come back to the loop over a channel and are combined in task order, so the outcome does
+//! not depend on which actor ran what or when. Tasks of the next `max_policy_lag` iterations
+//! are out while an iteration is optimised.
+
+pub mod policy;
+pub mod service;
+pub mod tasks;
+
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use foundobj_actor::rollout::Sampled;
+use foundobj_actor::wire::features_record;
+use foundobj_core::dataset::Dataset;
+use foundobj_proto::arrays::u32_bytes;
+use foundobj_proto::v1 as pb;
+use serde::Serialize;
+
+use crate::error::{LearnerError, Result};
+use crate::iteration::{Learner, Plan, TransportStats};
+use crate::pseudo::write_atomic;
+use crate::train::{PseudoEval, RunDir, TrainConfig};
+use service::{Completed, GrpcLearner, JoinInfo, LearnerState};
+
+/// How the learner process runs.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// The dataset folder (actors read the same one).
+    pub dataset: PathBuf,
+    /// The run folder.
+    pub run: PathBuf,
+    /// The training configuration.
+    pub config: TrainConfig,
+    /// Where to listen: `HOST:PORT` (gRPC; port 0 picks one) or `shm://NAME`.
+    pub listen: Vec<String>,
+    /// The reward server address handed to actors that were not given one.
+    pub reward: String,
+    /// Continue from the run's last checkpoint.
+    pub resume: bool,
+    /// How long an actor may hold a task before it is issued again.
+    pub task_deadline: Duration,
+    /// Wait for this many actors to join before the first iteration.
+    pub actors_expected: usize,
+}
+
+/// `status.json`: what the run is doing, rewritten after every iteration.
+#[derive(Debug, Clone, Serialize)]
+pub struct Status {
+    /// `training` or `done`.
+    pub state: &'static str,
+    /// Iterations completed.
+    pub iteration: u64,
+    /// Iterations the run is configured for.
+    pub iterations: u64,
+    /// Training time, seconds.
+    pub elapsed_s: f64,
+    /// Success rate of the last iteration's trajectories.
+    pub success_rate: Option<f64>,
+    /// Mean return of the last iteration.
+    pub mean_return: Option<f64>,
+    /// Policy lag of the last iteration (mean).
+    pub lag: Option<f64>,
+    /// Trajectories per second in the last iteration.
+    pub trajectories_per_s: Option<f64>,
+    /// Pseudo masks in the store.
+    pub pseudo_masks: usize,
+    /// Actors seen in the last 30 s.
+    pub actors: usize,
+    /// Tasks issued again, over the whole run.
+    pub tasks_reissued: u64,
+    /// Duplicate submissions dropped, over the whole run.
+    pub submissions_duplicate: u64,
+    /// Malformed or unknown submissions refused, over the whole run.
+    pub submissions_rejected: u64,
+    /// Trajectories accepted from actors, over the whole run.
+    pub trajectories_received: u64,
+}
+
+/// The gRPC side: LearnerService, health and reflection on `listener` until `shutdown`.
+async fn serve_grpc(
+    state: Arc<LearnerState>,
+    listener: tokio::net::TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::result::Result<(), String> {
+    use pb::learner_service_server::LearnerServiceServer;
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<LearnerServiceServer<GrpcLearner>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| format!("reflection: {e}"))?;
+    let limit = 1 << 30;
+    let service = LearnerServiceServer::new(GrpcLearner(state))
+        .max_decoding_message_size(limit)
+        .max_encoding_message_size(limit);
+    tonic::transport::Server::builder()
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(service)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            shutdown,
+        )
+        .await
+        .map_err(|e| format!("gRPC server: {e}"))
+}
+
+fn transport(e: impl std::fmt::Display) -> LearnerError {
+    LearnerError::Transport(e.to_string())
+}
+
+/// The tasks of `plan` as messages, queued in the book.
+fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
+    let mut book = state.book.lock().unwrap_or_else(|e| e.into_inner());
+    for (i, task) in plan.tasks.iter().enumerate() {
+        let (_, features) = plan.task_scene(i);
+        let message = pb::RolloutTask {
+            task_id: 0,
+            scene_id: task.scene_id.clone(),
+            seed: task.seed,
+            policy_version: plan.policy_version,
+            feature_dim: config.policy.dim as u32,
+            features: features_record(features).into(),
+            anchors: u32_bytes(task.anchors.iter().copied()).into(),
+            augment_seed: task.augment_seed,
+            iteration: plan.iteration,
+            deadline_ms: 0,
+        };
+        book.add(message, i, plan.record_limits(i, config));
+    }
+    drop(book);
+    state.task_ready.notify_waiters();
+}
+
+/// Results of one iteration as they arrive.
+#[derive(Default)]
+struct Arrivals {
+    results: BTreeMap<usize, Sampled>,
+    actors: HashSet<String>,
+    versions: Vec<u64>,
+}
+
+/// Runs the learner process until the run is done or `stop` is set (then the last completed
+/// iteration is checkpointed). Prints `listening grpc://ADDR` / `listening shm://NAME` on
+/// stdout for every transport once it serves.
+pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<PseudoEval>> {
+    let dataset = Dataset::open(&options.dataset)?;
+    let run = RunDir {
+        root: options.run.clone(),
+    };
+    std::fs::create_dir_all(&run.root).map_err(|e| LearnerError::io(&run.root, e))?;
+    let config = options.config.clone();
+    let mut learner = Learner::new(dataset, run.clone(), config.clone(), None, options.resume)?;
+    let (tx, rx) = std::sync::mpsc::channel::<Completed>();
+    let config_toml = toml::to_string(&config)
+        .map_err(|e| LearnerError::Format(format!("encoding the configuration: {e}")))?;
+    let state = Arc::new(LearnerState::new(
+        JoinInfo {
+            run_id: run
+                .root
+                .file_name()
+                .map_or_else(|| "run".into(), |n| n.to_string_lossy().to_string()),
+            dataset: options.dataset.display().to_string(),
+            reward_address: options.reward.clone(),
+            config_toml,
+        },
+        options.task_deadline,
+        config.max_policy_lag as usize + 2,
+        tx,
+    ));
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .thread_name("learner-io")
+        .build()
+        .map_err(transport)?;
+    let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
+    let mut servers = Vec::new();
+    let mut shm_servers = Vec::new();
+    for address in &options.listen {
+        if let Some(name) = address.strip_prefix("shm://") {
+            let handler = Arc::new(ShmLearner(state.clone()));
+            let server = foundobj_shm::ShmServer::start(
+                name,
+                "learner",
+                handler,
+                runtime.handle().clone(),
+                foundobj_shm::ShmConfig::default(),
+            )
+            .map_err(transport)?;
+            println!("listening shm://{name}");
+            shm_servers.push(server);
+            continue;
+        }
+        let addr: SocketAddr = address
+            .parse()
+            .map_err(|e| LearnerError::Invalid(format!("--listen {address:?}: {e}")))?;
+        let listener = runtime
+            .block_on(tokio::net::TcpListener::bind(addr))
+            .map_err(|e| LearnerError::Transport(format!("cannot listen on {addr}: {e}")))?;
+        let local = listener.local_addr().map_err(transport)?;
+        println!("listening grpc://{local}");
+        let mut rx = shutdown_rx.clone();
+        servers.push(
+            runtime.spawn(serve_grpc(state.clone(), listener, async move {
+                let _ = rx.wait_for(|&s| s).await;
+            })),
+        );
+    }
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+
+    while state.live_actors(Duration::from_secs(3600)) < options.actors_expected
+        && !stop.load(Ordering::Acquire)
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let result = drive(&mut learner, &state, &rx, &stop);
+    // Tell the actors, give them a moment to hear it, then stop serving.
+    state.finish();
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = shutdown_tx.send(true);
+    for s in servers {
+        match runtime.block_on(s) {
+            Ok(Err(e)) => tracing::warn!(error = %e, "gRPC server"),
+            Err(e) => tracing::warn!(error = %e, "gRPC server task"),
+            Ok(Ok(())) => {}
+        }
+    }
+    for s in shm_servers {
+        if let Err(e) = s.stop(Duration::from_secs(1)) {
+            tracing::warn!(error = %e, "shared-memory server");
+        }
+    }
+    result
+}
+
+/// Over-the-run counters for `status.json`.
+#[derive(Default)]
+struct Totals {
+    reissued: u64,
+    duplicates: u64,
+    rejected: u64,
+    trajectories: u64,
+}
+
+fn write_status(
+    learner: &Learner<'_>,
+    state: &LearnerState,
+    st: &'static str,
+    totals: &Totals,
+) -> Result<()> {
+    let last = learner.metrics().rows().last();
+    let get = |c: &str| last.and_then(|r| r.get(c));
+    let status = Status {
+        state: st,
+        iteration: learner.iteration(),
+        iterations: learner.config().iterations,
+        elapsed_s: learner.elapsed_s(),
+        success_rate: get("success_rate"),
+        mean_return: get("mean_return"),
+        lag: get("lag_mean"),
+        trajectories_per_s: get("trajectories_per_s"),
+        pseudo_masks: learner.store().counts().0,
+        actors: state.live_actors(Duration::from_secs(30)),
+        tasks_reissued: totals.reissued,
+        submissions_duplicate: totals.duplicates,
+        submissions_rejected: totals.rejected,
+        trajectories_received: totals.trajectories,
+    };
+    let text = serde_json::to_string_pretty(&status)
+        .map_err(|e| LearnerError::Format(format!("encoding status.json: {e}")))?;
+    write_atomic(&learner.run_dir().root.join("status.json"), text.as_bytes())
+}
+
+/// The training loop of the learner process.
+fn drive(
+    learner: &mut Learner<'_>,
+    state: &LearnerState,
+    rx: &std::sync::mpsc::Receiver<Completed>,
+    stop: &AtomicBool,
+) -> Result<Option<PseudoEval>> {
+    let weights = learner.policy_weights()?;
+    state
+        .policies
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .publish(learner.iteration(), weights.into());
+    let mut plans: VecDeque<Plan> = VecDeque::new();
+    let mut arrivals: HashMap<u64, Arrivals> = HashMap::new();
+    let mut totals = Totals::default();
+    write_status(learner, state, "training", &totals)?;
+    'run: while !learner.done() && !stop.load(Ordering::Acquire) {
+        let config = learner.config();
+        let ahead = (learner.iteration() + 1 + config.max_policy_lag).min(config.iterations);
+        while learner.planned() < ahead {
+            let plan = learner.plan()?;
+            queue_plan(state, &plan, learner.config());
+            plans.push_back(plan);
+        }
+        let plan = plans.pop_front().expect("the next iteration is planned");
+        let it = plan.iteration;
+        // Wait for every task of this iteration.
+        loop {
+            let have = arrivals.get(&it).map_or(0, |a| a.results.len());
+            if have == plan.tasks.len() {
+                break;
+            }
+            if stop.load(Ordering::Acquire) {
+                break 'run;
+            }
+            match rx.recv_timeout(Duration::from_millis(200)) {
+                Ok(c) => {
+                    let a = arrivals.entry(c.iteration).or_default();
+                    totals.trajectories += c.sampled.trajectories.len() as u64;
+                    a.actors.insert(c.actor);
+                    a.versions.push(c.policy_version);
+                    a.results.insert(c.index, c.sampled);
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    let mut book = state.book.lock().unwrap_or_else(|e| e.into_inner());
+                    if book.expire(Instant::now()) > 0 {
+                        drop(book);
+                        state.task_ready.notify_waiters();
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(LearnerError::Transport("the task channel closed".into()));
+                }
+            }
+        }
+        let a = arrivals.remove(&it).unwrap_or_default();
+        let counters = state
+            .book
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .counters(it);
+        totals.reissued += counters.reissued;
+        totals.duplicates += counters.duplicates;
+        totals.rejected += counters.rejected;
+        let lags: Vec<f64> = a
+            .versions
+            .iter()
+            .map(|&v| learner.iteration().saturating_sub(v) as f64)
+            .collect();
+        let stats = TransportStats {
+            lag: if lags.is_empty() {
+                (0.0, 0.0, 0.0)
+            } else {
+                (
+                    lags.iter().copied().fold(f64::INFINITY, f64::min),
+                    lags.iter().sum::<f64>() / lags.len() as f64,
+                    lags.iter().copied().fold(0.0, f64::max),
+                )
+            },
+            reissued: counters.reissued,
+            duplicates: counters.duplicates,
+            rejected: counters.rejected,
+            actors: a.actors.len() as u64,
+        };
+        let results: Vec<Sampled> = a.results.into_values().collect();
+        learner.finish(plan, results, Some(stats))?;
+        let weights = learner.policy_weights()?;
+        state
+            .policies
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .publish(learner.iteration(), weights.into());
+        learner.after_iteration()?;
+        write_status(learner, state, "training", &totals)?;
+    }
+    let evaluation = learner.conclude()?;
+    write_status(learner, state, "done", &totals)?;
+    Ok(evaluation)
+}
+
+/// The shared-memory side: one `LearnerRequest` envelope per call.
+struct ShmLearner(Arc<LearnerState>);
+
+impl foundobj_shm::ShmHandler for ShmLearner {
+    fn handle(&self, request: Vec<u8>) -> foundobj_shm::BoxReply {
+        let state = self.0.clone();
+        Box::pin(async move { state.handle_envelope(&request).await })
+    }
+}
