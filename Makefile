@@ -2,7 +2,8 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 CARGO_ENV := . scripts/env.sh &&
-DEMO_DIR ?= data/demo
+DEMO_RUN ?= runs/demo
+DEMO_ITERATIONS ?= 30
 
 .PHONY: setup build demo test lint bench fmt
 
@@ -14,11 +15,12 @@ setup:
 build: setup
 	$(CARGO_ENV) cargo build --release --workspace
 
-## The main job: synthesise a small dataset, prepare it and print its statistics.
+## The main job: a local multi-process training (reward server, learner, 2 actors over shared
+## memory) on the built-in synthetic data (synthesised on first use), a few minutes on 2 cores.
 demo: setup
 	$(CARGO_ENV) cargo build --release -p foundobj
-	target/release/foundobj synth scenes --out $(DEMO_DIR) --scenes 4 --seed 1 --force
-	target/release/foundobj inspect $(DEMO_DIR)
+	rm -rf $(DEMO_RUN)
+	target/release/foundobj train --out $(DEMO_RUN) --iterations $(DEMO_ITERATIONS) --eval-every 10
 
 ## The whole test suite (unit, integration, fixtures, CLI).
 test: setup validate-deploy
