@@ -88,7 +88,7 @@ pub struct Status {
 }
 
 /// The gRPC side: LearnerService, health and reflection on `listener` until `shutdown`.
-async fn serve_grpc(
+pub async fn serve_grpc(
     state: Arc<LearnerState>,
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
