@@ -1,8 +1,13 @@
-//! The reward server behind the rollout's [`RewardScorer`] trait: verdicts from the scoring
-//! core's results, and a scorer that calls a reward server (gRPC or shared memory) from the
-//! rollout's thread.
+//! The reward servers behind the rollout's [`RewardScorer`] trait: verdicts from the scoring
+//! core's results, and a scorer that calls the reward servers of a [`RewardPool`] (gRPC or
+//! shared memory) from the rollout's thread, each scene at the server that owns it.
 
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+
+use foundobj_proto::v1 as pb;
 use reward_server::client::RewardClient;
+use reward_server::pool::RewardPool;
 use reward_server::scoring::{self, ScoreResult};
 
 use crate::reward::{Candidate, RewardScorer, RewardVerdict};
@@ -32,30 +37,95 @@ pub fn scoring_candidate(c: &Candidate) -> scoring::Candidate {
     }
 }
 
-/// Scores candidates at a reward server; the rollout's (blocking) thread waits on `runtime`.
+/// Scores candidates at the reward servers of a pool; the rollout's (blocking) thread waits
+/// on `runtime`.
 pub struct RemoteScorer {
-    client: RewardClient,
+    pool: Arc<RewardPool>,
     runtime: tokio::runtime::Handle,
+    /// (endpoint, scene) pairs loaded on their server.
+    loaded: Mutex<HashSet<(String, String)>>,
 }
 
 impl RemoteScorer {
-    /// A scorer over `client`, whose calls run on `runtime`. Call it from outside the
+    /// A scorer over `pool`, whose calls run on `runtime`. Call it from outside the
     /// runtime's async context (a plain or blocking thread).
-    pub fn new(client: RewardClient, runtime: tokio::runtime::Handle) -> Self {
-        RemoteScorer { client, runtime }
+    pub fn new(pool: Arc<RewardPool>, runtime: tokio::runtime::Handle) -> Self {
+        RemoteScorer {
+            pool,
+            runtime,
+            loaded: Mutex::new(HashSet::new()),
+        }
+    }
+
+    /// Scores `batch` (all of `scene`) at `endpoint`, loading the scene there first (by id,
+    /// from the server's dataset) the first time.
+    fn score_at(
+        &self,
+        endpoint: &str,
+        mut client: RewardClient,
+        scene: &str,
+        batch: &[scoring::Candidate],
+    ) -> reward_server::Result<Vec<ScoreResult>> {
+        let key = (endpoint.to_string(), scene.to_string());
+        let lock = || self.loaded.lock().unwrap_or_else(|e| e.into_inner());
+        let context =
+            |e: reward_server::Error| reward_server::Error::Unavailable(format!("{endpoint}: {e}"));
+        if !lock().contains(&key) {
+            self.runtime
+                .block_on(client.load_scene(pb::LoadSceneRequest {
+                    scene_id: scene.to_string(),
+                    ..Default::default()
+                }))
+                .map_err(context)?;
+            lock().insert(key);
+        }
+        self.runtime.block_on(client.score(batch)).map_err(context)
     }
 }
 
 impl RewardScorer for RemoteScorer {
     fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, String>> {
-        let converted: Vec<scoring::Candidate> = candidates.iter().map(scoring_candidate).collect();
-        let mut client = self.client.clone();
-        match self.runtime.block_on(client.score(&converted)) {
-            Ok(results) => results.iter().map(|r| Ok(verdict(r))).collect(),
-            Err(e) => {
-                let message = format!("reward server: {e}");
-                candidates.iter().map(|_| Err(message.clone())).collect()
+        // One call per scene, to the server that owns it; answers in candidate order.
+        let mut out: Vec<Result<RewardVerdict, String>> =
+            vec![Err("not scored".to_string()); candidates.len()];
+        let mut scenes: Vec<&str> = candidates.iter().map(|c| c.scene.as_str()).collect();
+        scenes.sort_unstable();
+        scenes.dedup();
+        for scene in scenes {
+            let which: Vec<usize> = (0..candidates.len())
+                .filter(|&i| candidates[i].scene == scene)
+                .collect();
+            let batch: Vec<scoring::Candidate> = which
+                .iter()
+                .map(|&i| scoring_candidate(&candidates[i]))
+                .collect();
+            let result = self
+                .pool
+                .route(scene)
+                .and_then(|(endpoint, client)| self.score_at(&endpoint, client, scene, &batch));
+            match result {
+                Ok(results) if results.len() == which.len() => {
+                    for (&i, r) in which.iter().zip(&results) {
+                        out[i] = Ok(verdict(r));
+                    }
+                }
+                Ok(results) => {
+                    let message = format!(
+                        "reward server: {} results for {} candidates",
+                        results.len(),
+                        which.len()
+                    );
+                    for &i in &which {
+                        out[i] = Err(message.clone());
+                    }
+                }
+                Err(e) => {
+                    for &i in &which {
+                        out[i] = Err(format!("reward server: {e}"));
+                    }
+                }
             }
         }
+        out
     }
 }

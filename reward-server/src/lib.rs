@@ -5,7 +5,7 @@
 //! * [`handler`]: one request handler behind both transports (limits, metrics, tracing), with
 //!   [`batching`] across callers in front of the core.
 //! * [`grpc`] and [`shm`]: the transports (shared memory through `foundobj_shm`); [`client`]:
-//!   one client for either address.
+//!   one client for either address; [`pool`]: several servers, each scene routed to one.
 //! * [`server`]: a whole server (listeners, shutdown); [`metrics`], [`snapshot`]: operations.
 //! * [`error`]: the error type and its gRPC status codes; [`convert`]: message conversions.
 
@@ -16,6 +16,7 @@ pub mod error;
 pub mod grpc;
 pub mod handler;
 pub mod metrics;
+pub mod pool;
 pub mod scoring;
 pub mod server;
 pub mod shm;

@@ -6,7 +6,7 @@
 
 pub mod link;
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -16,7 +16,7 @@ use foundobj_core::dataset::Dataset;
 use foundobj_models::policy::{PolicyConfig, PolicyNet};
 use foundobj_proto::arrays::u32_values;
 use foundobj_proto::v1 as pb;
-use reward_server::client::RewardClient;
+use reward_server::pool::RewardPool;
 use serde::Deserialize;
 use tch::Device;
 use tch::nn::VarStore;
@@ -47,8 +47,9 @@ pub struct ActorConfig {
 pub struct WorkerOptions {
     /// The learner's address.
     pub learner: String,
-    /// The reward server's address (default: the one the learner names).
-    pub reward: Option<String>,
+    /// The reward servers' addresses (default: the ones the learner names); scenes are
+    /// routed to them by [`reward_server::pool`]'s rule.
+    pub reward: Vec<String>,
     /// The dataset folder (default: the one the learner names).
     pub dataset: Option<PathBuf>,
     /// The actor id (unique in the run).
@@ -140,25 +141,35 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         let _guard = runtime.enter();
         link.watch(&options.id);
     }
-    let reward_address = options
-        .reward
-        .clone()
-        .unwrap_or_else(|| join.reward_address.clone());
-    if reward_address.is_empty() {
+    let reward_addresses: Vec<String> = if options.reward.is_empty() {
+        join.reward_address
+            .split(',')
+            .filter(|a| !a.is_empty())
+            .map(String::from)
+            .collect()
+    } else {
+        options.reward.clone()
+    };
+    if reward_addresses.is_empty() {
         return Err(ActorError::Invalid(
             "no reward server: pass one, or start the learner with one".into(),
         ));
     }
-    let reward = with_retry(
+    let pool = with_retry(
         &runtime,
         give_up,
-        "connecting to the reward server",
+        "connecting to the reward servers",
         || async {
-            RewardClient::connect(&reward_address, Duration::from_secs(60), 1 << 30)
+            RewardPool::connect(&reward_addresses, Duration::from_secs(60), 1 << 30)
                 .await
                 .map_err(|e| ActorError::Unavailable(e.to_string()))
         },
     )?;
+    {
+        let _guard = runtime.enter();
+        pool.spawn_refresh(Duration::from_secs(30));
+    }
+    let reward_address = reward_addresses.join(",");
     let dataset_dir = options
         .dataset
         .clone()
@@ -166,14 +177,12 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     let dataset = Dataset::open(&dataset_dir)
         .map_err(|e| ActorError::Invalid(format!("dataset {}: {e}", dataset_dir.display())))?;
     tracing::info!(actor = %options.id, run = %join.run_id, reward = %reward_address, dataset = %dataset_dir.display(), "joined");
-    let scorer = RemoteScorer::new(reward.clone(), runtime.handle().clone());
+    let scorer = RemoteScorer::new(pool, runtime.handle().clone());
     let mut worker = Worker {
         config,
         dataset,
         policies: BTreeMap::new(),
         scenes: HashMap::new(),
-        on_reward_server: HashSet::new(),
-        reward,
     };
     let mut summary = WorkerSummary::default();
     while !stop.load(Ordering::Acquire) {
@@ -209,7 +218,18 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
                 Err(e) => return Err(e),
             }
         }
-        let sampled = worker.roll_out(&task, &scorer, &runtime)?;
+        // A reward server that fails (restarting, say) is waited for: the same task is rolled
+        // out again from its seed, up to the give-up time.
+        let retry_start = Instant::now();
+        let sampled = loop {
+            match worker.roll_out(&task, &scorer) {
+                Err(ActorError::Scorer(e)) if retry_start.elapsed() < give_up => {
+                    tracing::warn!(task = task.task_id, error = %e, "reward server failed; rolling out again");
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+                other => break other?,
+            }
+        };
         let batch = pb::TrajectoryBatch {
             task_id: task.task_id,
             actor_id: options.id.clone(),
@@ -237,14 +257,12 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     Ok(summary)
 }
 
-/// The actor's caches: policy versions, scenes, scenes known to the reward server.
+/// The actor's caches: policy versions and scenes.
 struct Worker {
     config: ActorConfig,
     dataset: Dataset,
     policies: BTreeMap<u64, (VarStore, PolicyNet)>,
     scenes: HashMap<String, Scene>,
-    on_reward_server: HashSet<String>,
-    reward: RewardClient,
 }
 
 impl Worker {
@@ -264,7 +282,6 @@ impl Worker {
         &mut self,
         task: &pb::RolloutTask,
         scorer: &RemoteScorer,
-        runtime: &tokio::runtime::Runtime,
     ) -> Result<crate::rollout::Sampled> {
         let id = &task.scene_id;
         if !self.scenes.contains_key(id) {
@@ -272,16 +289,6 @@ impl Worker {
                 ActorError::Invalid(format!("task {}: scene {id}: {e}", task.task_id))
             })?;
             self.scenes.insert(id.clone(), scene);
-        }
-        if !self.on_reward_server.contains(id) {
-            let mut reward = self.reward.clone();
-            runtime
-                .block_on(reward.load_scene(pb::LoadSceneRequest {
-                    scene_id: id.clone(),
-                    ..Default::default()
-                }))
-                .map_err(|e| ActorError::Scorer(format!("loading scene {id}: {e}")))?;
-            self.on_reward_server.insert(id.clone());
         }
         let prepared =
             PreparedScene::new(&self.scenes[id], task.augment_seed, &self.config.prepare)?;

@@ -18,9 +18,11 @@ struct Args {
     /// The learner: `http://HOST:PORT` (gRPC) or `shm://NAME`.
     #[arg(long)]
     learner: String,
-    /// The reward server: `http://HOST:PORT` or `shm://NAME` (default: the learner's).
+    /// A reward server: `http://HOST:PORT`, `shm://NAME`, or `dns://HOST:PORT` (every address
+    /// HOST resolves to, re-resolved every 30 s); repeat for several. Each scene is scored at
+    /// one of them, chosen by rendezvous hashing of its id (default: the learner's list).
     #[arg(long)]
-    reward: Option<String>,
+    reward: Vec<String>,
     /// The dataset folder (default: the path the learner names).
     #[arg(long)]
     dataset: Option<PathBuf>,

@@ -28,9 +28,10 @@ struct Args {
     /// to serve both.
     #[arg(long, required = true)]
     listen: Vec<String>,
-    /// The reward server actors should use, unless they are given one.
-    #[arg(long, default_value = "")]
-    reward: String,
+    /// The reward server(s) actors should use unless they are given some (repeat for
+    /// several; see `actor --help` for the address forms and the routing rule).
+    #[arg(long)]
+    reward: Vec<String>,
     /// Training configuration: the `[train]` section of a run's config.toml, or a file of
     /// `TrainConfig` fields at top level.
     #[arg(long)]
@@ -115,7 +116,7 @@ fn main() -> anyhow::Result<()> {
             run: args.run.clone(),
             config: train,
             listen: args.listen.clone(),
-            reward: args.reward.clone(),
+            reward: args.reward.join(","),
             resume: args.resume,
             task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
             actors_expected: args.actors_expected,
