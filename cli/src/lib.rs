@@ -1,0 +1,3 @@
+//! Library parts of the `foundobj` package that its binaries and integration tests share.
+
+pub mod netns;
