@@ -18,6 +18,9 @@ use reward_server::shm::{ShmClient, parse_address};
 pub enum Command {
     /// Round trip (p50/p99) and candidates/s of Score requests to a running reward server.
     Reward(RewardArgs),
+    /// Rollout throughput of the distributed run for 1, 2, 4 actors and 1–2 reward servers
+    /// (`--netns`: across network-namespace hosts).
+    Rollout(super::bench_rollout::RolloutArgs),
 }
 
 /// Which transport to measure.
@@ -100,6 +103,7 @@ fn percentile(sorted: &[Duration], q: f64) -> Duration {
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Reward(args) => reward(args),
+        Command::Rollout(args) => super::bench_rollout::run(args),
     }
 }
 
