@@ -475,17 +475,22 @@ fn summarise(
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
     let f = |v: &Value, k: &str| num(v, k).map_or("-".into(), |x| format!("{x:.3}"));
+    let n = |v: &Value, k: &str| {
+        v.get(k)
+            .and_then(Value::as_u64)
+            .map_or("-".into(), |x| x.to_string())
+    };
     println!(
         "{} iterations in {:.0} s{}: success rate {} (last), pseudo masks {}, trajectories {}, \
          tasks re-issued {}, duplicates dropped {}, actor restarts {restarts}",
-        f(&status, "iteration"),
+        n(&status, "iteration"),
         wall.as_secs_f64(),
         if interrupted { " (interrupted)" } else { "" },
         f(&status, "success_rate"),
-        f(&status, "pseudo_masks"),
-        f(&status, "trajectories_received"),
-        f(&status, "tasks_reissued"),
-        f(&status, "submissions_duplicate"),
+        n(&status, "pseudo_masks"),
+        n(&status, "trajectories_received"),
+        n(&status, "tasks_reissued"),
+        n(&status, "submissions_duplicate"),
     );
     if let (Some(p), Some(a)) = (eval.get("pseudo"), eval.get("agent")) {
         println!(
