@@ -216,3 +216,52 @@ fn one_actor_gives_the_single_process_metrics() {
     }
     assert_eq!(column(&distributed, "lag_max"), ["0", "1", "1"]);
 }
+
+#[test]
+fn ctrl_c_stops_every_process_and_keeps_the_last_iteration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let run = tmp.path().join("run");
+    let child = foundobj()
+        .args(["train", "--dataset", s(&ds), "--out", s(&run)])
+        .args(["--config", s(&tmp.path().join("cfg.toml"))])
+        .args(["--iterations", "500", "--actors", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let pids: Vec<u64> = loop {
+        assert!(start.elapsed() < Duration::from_secs(180), "the run did not start");
+        let it = json(&run.join("status.json"))
+            .and_then(|s| s["iteration"].as_u64())
+            .unwrap_or(0);
+        if it >= 2
+            && let Some(p) = json(&run.join("processes.json"))
+        {
+            let mut pids: Vec<u64> = p["actors"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(Value::as_u64)
+                .collect();
+            pids.extend(p["learner"].as_u64());
+            pids.extend(p["reward_server"].as_u64());
+            break pids;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    kill(Pid::from_raw(child.id() as i32), Signal::SIGINT).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary = json(&run.join("summary.json")).unwrap();
+    assert_eq!(summary["interrupted"], true);
+    let done = summary["status"]["iteration"].as_u64().unwrap();
+    assert!((2..500).contains(&done), "{summary}");
+    let state = json(&run.join("checkpoints/state.json")).unwrap();
+    assert_eq!(state["iteration"].as_u64(), Some(done));
+    assert_eq!(column(&run, "iteration").len() as u64, done);
+    for pid in pids {
+        assert!(kill(Pid::from_raw(pid as i32), None).is_err(), "process {pid} still runs");
+    }
+}
