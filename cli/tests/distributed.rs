@@ -232,7 +232,10 @@ fn ctrl_c_stops_every_process_and_keeps_the_last_iteration() {
         .unwrap();
     let start = Instant::now();
     let pids: Vec<u64> = loop {
-        assert!(start.elapsed() < Duration::from_secs(180), "the run did not start");
+        assert!(
+            start.elapsed() < Duration::from_secs(180),
+            "the run did not start"
+        );
         let it = json(&run.join("status.json"))
             .and_then(|s| s["iteration"].as_u64())
             .unwrap_or(0);
@@ -253,7 +256,11 @@ fn ctrl_c_stops_every_process_and_keeps_the_last_iteration() {
     };
     kill(Pid::from_raw(child.id() as i32), Signal::SIGINT).unwrap();
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let summary = json(&run.join("summary.json")).unwrap();
     assert_eq!(summary["interrupted"], true);
     let done = summary["status"]["iteration"].as_u64().unwrap();
@@ -262,6 +269,9 @@ fn ctrl_c_stops_every_process_and_keeps_the_last_iteration() {
     assert_eq!(state["iteration"].as_u64(), Some(done));
     assert_eq!(column(&run, "iteration").len() as u64, done);
     for pid in pids {
-        assert!(kill(Pid::from_raw(pid as i32), None).is_err(), "process {pid} still runs");
+        assert!(
+            kill(Pid::from_raw(pid as i32), None).is_err(),
+            "process {pid} still runs"
+        );
     }
 }

@@ -135,19 +135,24 @@ fn init_tracing(format: LogFormat) {
     }
 }
 
-async fn terminated() -> anyhow::Result<()> {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .context("installing the SIGTERM handler")?;
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r.context("waiting for SIGINT")?,
-        _ = term.recv() => {}
-    }
-    Ok(())
+/// Resolves on the first SIGINT or SIGTERM. The handlers are installed when this is called
+/// (before the server announces itself), so a signal right after start-up is not lost.
+fn terminated() -> anyhow::Result<impl std::future::Future<Output = ()>> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+    let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
+    Ok(async move {
+        tokio::select! {
+            _ = int.recv() => {}
+            _ = term.recv() => {}
+        }
+    })
 }
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    let stop = terminated()?;
     init_tracing(args.log_format);
     let listen = args
         .listen
@@ -230,7 +235,7 @@ async fn main() -> anyhow::Result<()> {
             println!("listening {l}");
         }
     }
-    terminated().await?;
+    stop.await;
     tracing::info!("shutting down: draining requests");
     server.shutdown().await?;
     tracing::info!("reward server stopped");

@@ -1,0 +1,67 @@
+//! Shared-memory hygiene: a reward server killed with SIGKILL leaves iceoryx2 resources in
+//! /dev/shm; the next server started on the same name removes them, and a clean stop leaves
+//! /dev/shm as it was before the first start. (One test in this binary: it counts /dev/shm
+//! entries, which parallel tests would disturb.)
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+fn iox2_entries() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with("iox2"))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+fn start(name: &str) -> Child {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_reward-server"))
+        .args([
+            "--listen",
+            &format!("shm://{name}"),
+            "--rule",
+            "semantic-only",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.starts_with("listening shm://"), "{line}");
+    child
+}
+
+#[test]
+fn a_killed_server_leaves_nothing_after_the_next_start() {
+    let name = format!("fohyg-{}", std::process::id());
+    let before = iox2_entries();
+    let mut first = start(&name);
+    kill(Pid::from_raw(first.id() as i32), Signal::SIGKILL).unwrap();
+    first.wait().unwrap();
+    let left = iox2_entries();
+    assert!(
+        left.len() > before.len(),
+        "SIGKILL left nothing behind? {left:?}"
+    );
+    let mut second = start(&name);
+    kill(Pid::from_raw(second.id() as i32), Signal::SIGTERM).unwrap();
+    assert!(second.wait().unwrap().success());
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(
+        iox2_entries(),
+        before,
+        "iceoryx2 resources left in /dev/shm"
+    );
+}
