@@ -293,8 +293,11 @@ impl Dataset {
     }
 }
 
-/// Why `name` cannot be a scene name, if it cannot.
-fn check_scene_name(name: &str) -> std::result::Result<(), String> {
+/// Why `name` cannot be a scene name, if it cannot: a scene name is one file name under
+/// `scenes/` (ASCII letters, digits, `_`, `-`, `.`, not starting with `.`), so it can hold no
+/// path separator, no `..` component, no absolute path and no NUL. Servers check ids from
+/// requests with it before they go near the file system.
+pub fn check_scene_name(name: &str) -> std::result::Result<(), String> {
     if name.is_empty() {
         return Err("empty".into());
     }

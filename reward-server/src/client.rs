@@ -9,6 +9,8 @@ use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
 use pb::reward_service_client::RewardServiceClient;
 
+use foundobj_security::{AuthChannel, ClientSecurity};
+
 use crate::convert;
 use crate::error::{Error, Result};
 use crate::scoring::{Candidate, ScoreResult};
@@ -17,8 +19,8 @@ use crate::shm::{ShmClient, parse_address};
 /// A connected client.
 #[derive(Debug, Clone)]
 pub enum RewardClient {
-    /// Over gRPC.
-    Grpc(RewardServiceClient<tonic::transport::Channel>),
+    /// Over gRPC (sending the token, if one is configured).
+    Grpc(RewardServiceClient<AuthChannel>),
     /// Over shared memory (calls run on tokio's blocking pool).
     Shm(Arc<Mutex<ShmClient>>),
 }
@@ -29,11 +31,13 @@ fn status(s: tonic::Status) -> Error {
 
 impl RewardClient {
     /// Connects to `address`; calls give up after `timeout`. Messages up to
-    /// `max_message_bytes` are sent and received over gRPC.
+    /// `max_message_bytes` are sent and received over gRPC, with `security`'s token and TLS
+    /// (shared memory needs neither).
     pub async fn connect(
         address: &str,
         timeout: Duration,
         max_message_bytes: usize,
+        security: &ClientSecurity,
     ) -> Result<Self> {
         if let Some(name) = parse_address(address) {
             let name = name.to_string();
@@ -42,20 +46,17 @@ impl RewardClient {
                 .map_err(|e| Error::Internal(format!("shm connect: {e}")))??;
             return Ok(RewardClient::Shm(Arc::new(Mutex::new(client))));
         }
-        let uri = if address.contains("://") {
-            address.to_string()
-        } else {
-            format!("http://{address}")
-        };
-        let endpoint = tonic::transport::Endpoint::from_shared(uri.clone())
-            .map_err(|e| Error::invalid(format!("reward server address {address:?}: {e}")))?
+        let endpoint = security
+            .endpoint(address)
+            .map_err(|e| Error::invalid(format!("reward server: {e}")))?
             .timeout(timeout)
             .connect_timeout(timeout);
+        let uri = endpoint.uri().clone();
         let channel = endpoint.connect().await.map_err(|e| {
             Error::Unavailable(format!("cannot reach the reward server at {uri}: {e}"))
         })?;
         Ok(RewardClient::Grpc(
-            RewardServiceClient::new(channel)
+            RewardServiceClient::new(security.wrap(channel))
                 .max_decoding_message_size(max_message_bytes)
                 .max_encoding_message_size(max_message_bytes),
         ))

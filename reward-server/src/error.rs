@@ -23,6 +23,9 @@ pub enum Error {
     /// The server cannot be reached, went away, or did not answer in time.
     #[error("{0}")]
     Unavailable(String),
+    /// The caller did not present the server's token, or a wrong one.
+    #[error("{0}")]
+    Unauthenticated(String),
     /// The server is shutting down.
     #[error("reward server is shutting down")]
     ShuttingDown,
@@ -52,6 +55,7 @@ impl Error {
             Error::ResourceExhausted(_) => tonic::Code::ResourceExhausted,
             Error::FailedPrecondition(_) => tonic::Code::FailedPrecondition,
             Error::Unavailable(_) | Error::ShuttingDown => tonic::Code::Unavailable,
+            Error::Unauthenticated(_) => tonic::Code::Unauthenticated,
             Error::Internal(_) => tonic::Code::Internal,
         }
     }
@@ -64,6 +68,7 @@ impl Error {
             tonic::Code::ResourceExhausted => Error::ResourceExhausted(message),
             tonic::Code::FailedPrecondition => Error::FailedPrecondition(message),
             tonic::Code::Unavailable => Error::Unavailable(message),
+            tonic::Code::Unauthenticated => Error::Unauthenticated(message),
             _ => Error::Internal(message),
         }
     }
@@ -93,6 +98,20 @@ impl From<foundobj_shm::ShmError> for Error {
             }
             ShmError::TooLarge(m) | ShmError::InvalidName(m) => Error::InvalidArgument(m),
             ShmError::Internal(m) => Error::Internal(m),
+        }
+    }
+}
+
+impl From<foundobj_security::SecurityError> for Error {
+    /// A security setup that cannot work: a malformed token or address is the caller's
+    /// mistake, an unreadable file, a bad certificate or an unsafe bind a precondition.
+    fn from(e: foundobj_security::SecurityError) -> Self {
+        use foundobj_security::SecurityError as S;
+        match e {
+            S::Token { .. } | S::Address { .. } => Error::InvalidArgument(e.to_string()),
+            S::Io { .. } | S::InsecureBind { .. } | S::Tls(_) => {
+                Error::FailedPrecondition(e.to_string())
+            }
         }
     }
 }

@@ -5,10 +5,12 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use foundobj_proto::v1 as pb;
+use foundobj_security::ServerSecurity;
 use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
 use pb::reward_service_server::{RewardService, RewardServiceServer};
 use prost::Message;
+use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status};
 
 use crate::error::{Error, Result};
@@ -108,10 +110,13 @@ pub async fn bind(addr: SocketAddr) -> Result<(tokio::net::TcpListener, SocketAd
 /// finishes the requests in flight. Messages up to twice the handler's `max_message_bytes`
 /// (plus 1 MiB) are decoded, so that an oversized request reaches the handler and gets its
 /// INVALID_ARGUMENT naming the limit; beyond that tonic refuses it with OUT_OF_RANGE.
+/// RewardService and reflection go through `security`'s guard (token, rate limit); health
+/// does not, so that probes need no token.
 pub async fn serve(
     handler: Arc<RewardHandler>,
     listener: tokio::net::TcpListener,
     max_concurrent_streams: u32,
+    security: ServerSecurity,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
     let limit = handler
@@ -131,11 +136,13 @@ pub async fn serve(
     let service = RewardServiceServer::new(GrpcService::new(handler))
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit);
-    tonic::transport::Server::builder()
+    let guard = security.guard();
+    security
+        .server()?
         .max_concurrent_streams(max_concurrent_streams)
         .add_service(health_service)
-        .add_service(reflection)
-        .add_service(service)
+        .add_service(InterceptedService::new(reflection, guard.clone()))
+        .add_service(InterceptedService::new(service, guard))
         .serve_with_incoming_shutdown(
             // Small replies must not wait for Nagle's algorithm (40 ms with delayed ACKs).
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),

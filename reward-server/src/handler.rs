@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use foundobj_core::dataset::Dataset;
+use foundobj_core::dataset::{Dataset, check_scene_name};
 use foundobj_proto::v1 as pb;
 use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
@@ -152,9 +152,10 @@ impl RewardHandler {
 
     async fn load_scene(&self, r: pb::LoadSceneRequest) -> Result<pb::LoadSceneResponse> {
         let id = r.scene_id.clone();
-        if id.is_empty() {
-            return Err(Error::invalid("LoadScene: scene_id is empty"));
-        }
+        // Ids name files of the dataset: refuse anything that is not one plain file name
+        // before it is looked up, whatever the dataset's own checks.
+        check_scene_name(&id)
+            .map_err(|problem| Error::invalid(format!("LoadScene: scene_id {id:?}: {problem}")))?;
         if !r.replace && self.core.is_loaded(&id) {
             return Ok(pb::LoadSceneResponse {
                 scene: Some(convert::scene_info(&self.core.scene_info(&id)?)),

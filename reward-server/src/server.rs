@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
+use foundobj_security::ServerSecurity;
 use tokio::sync::watch;
 
 use crate::error::{Error, Result};
@@ -55,6 +56,8 @@ pub struct ServerOptions {
     pub max_concurrent_streams: u32,
     /// How long shutdown waits for answers in flight.
     pub drain_timeout: Duration,
+    /// Token, TLS and rate limits of the gRPC listeners (a non-loopback one needs a token).
+    pub security: ServerSecurity,
 }
 
 impl Default for ServerOptions {
@@ -67,6 +70,7 @@ impl Default for ServerOptions {
             shm: ShmConfig::default(),
             max_concurrent_streams: 256,
             drain_timeout: Duration::from_secs(10),
+            security: ServerSecurity::default(),
         }
     }
 }
@@ -88,10 +92,16 @@ async fn stopped(mut rx: watch::Receiver<bool>) {
 }
 
 impl RunningServer {
-    /// Restores the bank snapshot (if any) and starts every listener.
+    /// Restores the bank snapshot (if any) and starts every listener. A non-loopback gRPC
+    /// address without a token is refused before anything starts.
     pub async fn start(handler: Arc<RewardHandler>, options: ServerOptions) -> Result<Self> {
         if options.listen.is_empty() {
             return Err(Error::invalid("no --listen address given"));
+        }
+        for listen in &options.listen {
+            if let Listen::Grpc(addr) = listen {
+                options.security.check_listen(*addr)?;
+            }
         }
         if let Some(path) = &options.snapshot_path
             && let Some(banks) = snapshot::load(path)?
@@ -113,6 +123,7 @@ impl RunningServer {
                         handler.clone(),
                         listener,
                         options.max_concurrent_streams,
+                        options.security.clone(),
                         stopped(stop_rx.clone()),
                     )));
                 }

@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use foundobj_proto::v1 as pb;
+use foundobj_security::{AuthChannel, ClientSecurity};
 use pb::learner_reply::Result as Reply;
 use pb::learner_request::Call;
 use pb::learner_service_client::LearnerServiceClient;
@@ -23,7 +24,7 @@ pub enum LearnerLink {
     /// gRPC, with a WatchPolicy stream filling `policies` in the background.
     Grpc {
         /// The client.
-        client: LearnerServiceClient<tonic::transport::Channel>,
+        client: LearnerServiceClient<AuthChannel>,
         /// Versions pushed by the learner.
         policies: PolicyCache,
     },
@@ -45,8 +46,13 @@ fn status(s: tonic::Status) -> ActorError {
 const MAX_MESSAGE: usize = 1 << 30;
 
 impl LearnerLink {
-    /// Connects to the learner at `address`.
-    pub async fn connect(address: &str, timeout: Duration) -> Result<Self> {
+    /// Connects to the learner at `address`, with `security`'s token and TLS over gRPC
+    /// (shared memory needs neither).
+    pub async fn connect(
+        address: &str,
+        timeout: Duration,
+        security: &ClientSecurity,
+    ) -> Result<Self> {
         if let Some(name) = foundobj_shm::parse_address(address) {
             let name = name.to_string();
             let client = tokio::task::spawn_blocking(move || {
@@ -57,22 +63,17 @@ impl LearnerLink {
             .map_err(|e| ActorError::Unavailable(format!("learner at {address}: {e}")))?;
             return Ok(LearnerLink::Shm(Arc::new(Mutex::new(client))));
         }
-        let uri = if address.contains("://") {
-            address.to_string()
-        } else {
-            format!("http://{address}")
-        };
-        let channel = tonic::transport::Endpoint::from_shared(uri.clone())
-            .map_err(|e| ActorError::Invalid(format!("learner address {address:?}: {e}")))?
+        let endpoint = security
+            .endpoint(address)
+            .map_err(|e| ActorError::Invalid(format!("learner: {e}")))?
             .connect_timeout(timeout)
-            .tcp_nodelay(true)
-            .connect()
-            .await
-            .map_err(|e| {
-                ActorError::Unavailable(format!("cannot reach the learner at {uri}: {e}"))
-            })?;
+            .tcp_nodelay(true);
+        let uri = endpoint.uri().clone();
+        let channel = endpoint.connect().await.map_err(|e| {
+            ActorError::Unavailable(format!("cannot reach the learner at {uri}: {e}"))
+        })?;
         Ok(LearnerLink::Grpc {
-            client: LearnerServiceClient::new(channel)
+            client: LearnerServiceClient::new(security.wrap(channel))
                 .max_decoding_message_size(MAX_MESSAGE)
                 .max_encoding_message_size(MAX_MESSAGE),
             policies: PolicyCache::default(),

@@ -57,6 +57,8 @@ pub struct WorkerOptions {
     pub threads: usize,
     /// Give up when the learner or the reward server cannot be reached for this long.
     pub give_up_after: Duration,
+    /// Token and TLS for the learner and the reward server.
+    pub security: foundobj_security::ClientSecurity,
 }
 
 /// What an actor did.
@@ -111,7 +113,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     let give_up = options.give_up_after;
     let incarnation = incarnation();
     let link = with_retry(&runtime, give_up, "connecting to the learner", || {
-        LearnerLink::connect(&options.learner, Duration::from_secs(5))
+        LearnerLink::connect(&options.learner, Duration::from_secs(5), &options.security)
     })?;
     let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_string())
@@ -154,9 +156,14 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         give_up,
         "connecting to the reward server",
         || async {
-            RewardClient::connect(&reward_address, Duration::from_secs(60), 1 << 30)
-                .await
-                .map_err(|e| ActorError::Unavailable(e.to_string()))
+            RewardClient::connect(
+                &reward_address,
+                Duration::from_secs(60),
+                1 << 30,
+                &options.security,
+            )
+            .await
+            .map_err(|e| ActorError::Unavailable(e.to_string()))
         },
     )?;
     let dataset_dir = options

@@ -15,7 +15,7 @@ use foundobj_actor::worker::{WorkerOptions, run};
 #[derive(Parser, Debug)]
 #[command(version, about, long_about = None)]
 struct Args {
-    /// The learner: `http://HOST:PORT` (gRPC) or `shm://NAME`.
+    /// The learner: `http://HOST:PORT`, `https://HOST:PORT` (with --tls-ca) or `shm://NAME`.
     #[arg(long)]
     learner: String,
     /// The reward server: `http://HOST:PORT` or `shm://NAME` (default: the learner's).
@@ -34,12 +34,15 @@ struct Args {
     /// many seconds.
     #[arg(long, default_value_t = 60.0)]
     give_up_after_s: f64,
+    #[command(flatten)]
+    security: foundobj_security::ClientSecurityArgs,
 }
 
 fn main() -> anyhow::Result<()> {
     process::init_tracing();
     let args = Args::parse();
     let stop = process::stop_on_signals()?;
+    let security = args.security.load()?;
     let id = args.id.unwrap_or_else(|| {
         let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
             .map(|h| h.trim().to_string())
@@ -54,6 +57,7 @@ fn main() -> anyhow::Result<()> {
             id,
             threads: args.threads,
             give_up_after: Duration::from_secs_f64(args.give_up_after_s.max(0.0)),
+            security,
         },
         &stop,
     )?;

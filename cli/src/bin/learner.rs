@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use foundobj_learner::server::{ServeOptions, serve};
+use foundobj_learner::server::{GrpcOptions, ServeOptions, serve};
 use foundobj_learner::train::TrainConfig;
 use serde::{Deserialize, Serialize};
 
@@ -25,7 +25,8 @@ struct Args {
     #[arg(long)]
     run: PathBuf,
     /// Where to listen: `127.0.0.1:PORT` (gRPC; port 0 picks one) or `shm://NAME`; repeat
-    /// to serve both.
+    /// to serve both. A non-loopback address (e.g. `0.0.0.0:50052`) needs a token
+    /// (--token-file or FOUNDOBJ_TOKEN).
     #[arg(long, required = true)]
     listen: Vec<String>,
     /// The reward server actors should use, unless they are given one.
@@ -50,6 +51,11 @@ struct Args {
     /// Seconds an actor may hold a task before it is issued again.
     #[arg(long, default_value_t = 120.0)]
     task_deadline_s: f64,
+    /// Largest gRPC message received or sent, bytes.
+    #[arg(long, default_value_t = 256 << 20)]
+    max_message_bytes: usize,
+    #[command(flatten)]
+    security: foundobj_security::ServerSecurityArgs,
 }
 
 /// The part of a run's config.toml the learner reads and writes.
@@ -79,6 +85,7 @@ fn main() -> anyhow::Result<()> {
     process::init_tracing();
     let args = Args::parse();
     let stop = process::stop_on_signals()?;
+    let security = args.security.load()?;
     let run_config = args.run.join("config.toml");
     let (file_dataset, mut train) = if args.resume && run_config.is_file() {
         read_config(&run_config)?
@@ -119,6 +126,10 @@ fn main() -> anyhow::Result<()> {
             resume: args.resume,
             task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
             actors_expected: args.actors_expected,
+            grpc: GrpcOptions {
+                security,
+                max_message_bytes: args.max_message_bytes,
+            },
         },
         stop,
     )?;

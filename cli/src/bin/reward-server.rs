@@ -24,7 +24,9 @@ struct Args {
     /// Prepared dataset; LoadScene by id reads scenes from it.
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// Where to listen: `127.0.0.1:PORT` (gRPC) or `shm://NAME`; repeat to serve both.
+    /// Where to listen: `127.0.0.1:PORT` (gRPC) or `shm://NAME`; repeat to serve both. A
+    /// non-loopback address (e.g. `0.0.0.0:50051`) needs a token (--token-file or
+    /// FOUNDOBJ_TOKEN).
     #[arg(long, required = true)]
     listen: Vec<String>,
     /// Prometheus endpoint, e.g. 127.0.0.1:9100 (serves /metrics).
@@ -77,6 +79,8 @@ struct Args {
     /// Log format.
     #[arg(long, value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
+    #[command(flatten)]
+    security: foundobj_security::ServerSecurityArgs,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -149,11 +153,18 @@ async fn terminated() -> anyhow::Result<()> {
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     init_tracing(args.log_format);
+    let security = args.security.load()?;
     let listen = args
         .listen
         .iter()
         .map(|s| s.parse::<Listen>())
         .collect::<Result<Vec<_>, _>>()?;
+    // Refuse an unsafe address before the (possibly slow) model and dataset loading.
+    for l in &listen {
+        if let Listen::Grpc(addr) = l {
+            security.check_listen(*addr)?;
+        }
+    }
     let config = scoring_config(&args)?;
     let center_field = args.center_field.clone().or_else(|| {
         (!matches!(args.rule, Rule::SemanticOnly))
@@ -217,6 +228,7 @@ async fn main() -> anyhow::Result<()> {
                 max_clients: args.max_clients,
                 ..ShmConfig::default()
             },
+            security,
             ..ServerOptions::default()
         },
     )

@@ -62,6 +62,8 @@ pub struct RewardArgs {
     /// Print one JSON object instead of the table row.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    security: foundobj_security::ClientSecurityArgs,
 }
 
 /// Connected superpoint sets of `scene`, grown breadth-first over its distance adjacency.
@@ -144,12 +146,13 @@ fn reward(args: RewardArgs) -> anyhow::Result<()> {
         })
         .collect();
     let timeout = Duration::from_secs(30);
+    let security = args.security.load()?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     // Load the scene (a no-op when it is loaded).
     runtime.block_on(async {
-        let mut c = RewardClient::connect(&server, timeout, 256 << 20).await?;
+        let mut c = RewardClient::connect(&server, timeout, 256 << 20, &security).await?;
         c.load_scene(pb::LoadSceneRequest {
             scene_id: scene_id.clone(),
             inline: None,
@@ -177,8 +180,12 @@ fn reward(args: RewardArgs) -> anyhow::Result<()> {
             }
         }
         Transport::Grpc => {
-            let mut client =
-                runtime.block_on(RewardClient::connect(&server, timeout, 256 << 20))?;
+            let mut client = runtime.block_on(RewardClient::connect(
+                &server,
+                timeout,
+                256 << 20,
+                &security,
+            ))?;
             for r in &requests[..args.warmup] {
                 runtime.block_on(client.call(r.call.clone().context("empty request")?))?;
             }

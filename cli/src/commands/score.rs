@@ -41,6 +41,8 @@ pub struct Args {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 30)]
     timeout: u64,
+    #[command(flatten)]
+    security: foundobj_security::ClientSecurityArgs,
 }
 
 /// Points of `scene` marked by a mask file.
@@ -194,7 +196,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()?;
     let result = runtime.block_on(async {
         let timeout = Duration::from_secs(args.timeout);
-        let mut client = RewardClient::connect(&args.server, timeout, 256 << 20).await?;
+        let security = args.security.load()?;
+        let mut client = RewardClient::connect(&args.server, timeout, 256 << 20, &security).await?;
         client
             .load_scene(pb::LoadSceneRequest {
                 scene_id: args.scene.clone(),

@@ -25,7 +25,9 @@ use foundobj_actor::wire::features_record;
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::arrays::u32_bytes;
 use foundobj_proto::v1 as pb;
+use foundobj_security::ServerSecurity;
 use serde::Serialize;
+use tonic::service::interceptor::InterceptedService;
 
 use crate::error::{LearnerError, Result};
 use crate::iteration::{Learner, Plan, TransportStats};
@@ -52,6 +54,27 @@ pub struct ServeOptions {
     pub task_deadline: Duration,
     /// Wait for this many actors to join before the first iteration.
     pub actors_expected: usize,
+    /// Security and size limits of the gRPC listeners.
+    pub grpc: GrpcOptions,
+}
+
+/// How the gRPC side authenticates and limits its callers.
+#[derive(Debug, Clone)]
+pub struct GrpcOptions {
+    /// Token, TLS and rate limits (a non-loopback address needs a token).
+    pub security: ServerSecurity,
+    /// Largest message decoded or encoded, bytes (256 MiB); a larger request is refused with
+    /// OUT_OF_RANGE.
+    pub max_message_bytes: usize,
+}
+
+impl Default for GrpcOptions {
+    fn default() -> Self {
+        GrpcOptions {
+            security: ServerSecurity::default(),
+            max_message_bytes: 256 << 20,
+        }
+    }
 }
 
 /// `status.json`: what the run is doing, rewritten after every iteration.
@@ -88,9 +111,13 @@ pub struct Status {
 }
 
 /// The gRPC side: LearnerService, health and reflection on `listener` until `shutdown`.
-async fn serve_grpc(
+/// LearnerService and reflection go through the guard of `options.security` (token, rate
+/// limit); health does not, so that probes need no token. No request names a file: the
+/// learner reads and writes only its own run folder and dataset.
+pub async fn serve_grpc(
     state: Arc<LearnerState>,
     listener: tokio::net::TcpListener,
+    options: GrpcOptions,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::result::Result<(), String> {
     use pb::learner_service_server::LearnerServiceServer;
@@ -103,14 +130,18 @@ async fn serve_grpc(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| format!("reflection: {e}"))?;
-    let limit = 1 << 30;
+    let limit = options.max_message_bytes;
     let service = LearnerServiceServer::new(GrpcLearner(state))
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit);
-    tonic::transport::Server::builder()
+    let guard = options.security.guard();
+    options
+        .security
+        .server()
+        .map_err(|e| e.to_string())?
         .add_service(health_service)
-        .add_service(reflection)
-        .add_service(service)
+        .add_service(InterceptedService::new(reflection, guard.clone()))
+        .add_service(InterceptedService::new(service, guard))
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
             shutdown,
@@ -158,6 +189,20 @@ struct Arrivals {
 /// iteration is checkpointed). Prints `listening grpc://ADDR` / `listening shm://NAME` on
 /// stdout for every transport once it serves.
 pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<PseudoEval>> {
+    // Refuse a bad or unsafe address before the (slow) model loading.
+    let mut tcp = Vec::new();
+    for address in options.listen.iter().filter(|a| !a.starts_with("shm://")) {
+        let addr: SocketAddr = address
+            .parse()
+            .map_err(|e| LearnerError::Invalid(format!("--listen {address:?}: {e}")))?;
+        options
+            .grpc
+            .security
+            .check_listen(addr)
+            .map_err(|e| LearnerError::Invalid(e.to_string()))?;
+        tcp.push(addr);
+    }
+    let mut tcp = tcp.into_iter();
     let dataset = Dataset::open(&options.dataset)?;
     let run = RunDir {
         root: options.run.clone(),
@@ -206,20 +251,21 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
             shm_servers.push(server);
             continue;
         }
-        let addr: SocketAddr = address
-            .parse()
-            .map_err(|e| LearnerError::Invalid(format!("--listen {address:?}: {e}")))?;
+        let addr = tcp.next().expect("every TCP address was parsed above");
         let listener = runtime
             .block_on(tokio::net::TcpListener::bind(addr))
             .map_err(|e| LearnerError::Transport(format!("cannot listen on {addr}: {e}")))?;
         let local = listener.local_addr().map_err(transport)?;
         println!("listening grpc://{local}");
         let mut rx = shutdown_rx.clone();
-        servers.push(
-            runtime.spawn(serve_grpc(state.clone(), listener, async move {
+        servers.push(runtime.spawn(serve_grpc(
+            state.clone(),
+            listener,
+            options.grpc.clone(),
+            async move {
                 let _ = rx.wait_for(|&s| s).await;
-            })),
-        );
+            },
+        )));
     }
     use std::io::Write;
     let _ = std::io::stdout().flush();

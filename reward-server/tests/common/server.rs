@@ -77,7 +77,12 @@ pub async fn start_core(
 }
 
 pub async fn connect(address: &str) -> RewardClient {
-    RewardClient::connect(address, Duration::from_secs(10), 512 << 20)
-        .await
-        .unwrap()
+    RewardClient::connect(
+        address,
+        Duration::from_secs(10),
+        512 << 20,
+        &Default::default(),
+    )
+    .await
+    .unwrap()
 }

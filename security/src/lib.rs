@@ -1,0 +1,32 @@
+//! Security of foundobj's gRPC services (the reward server and the learner) and of their
+//! clients, in one place:
+//!
+//! * [`token`]: the shared secret, read from `--token-file PATH` or `FOUNDOBJ_TOKEN`, compared
+//!   in constant time.
+//! * [`guard`]: the server-side tonic interceptor (`authorization: Bearer <token>`, then the
+//!   request rate limit of [`rate`]).
+//! * [`server`]: [`server::ServerSecurity`]: the bind check (a non-loopback address needs a
+//!   token), TLS (rustls) and the per-connection concurrency limit of a tonic server.
+//! * [`client`]: [`client::ClientSecurity`]: endpoints (`http://`, `https://` with a CA) and
+//!   the interceptor that sends the token.
+//! * [`args`]: the command-line flags both sides share.
+//!
+//! Health checks (`grpc.health.v1`) are served without the guard so that Kubernetes probes
+//! need no token; everything else (the services and reflection) goes through it. The
+//! shared-memory transports are not covered: they are reachable only from the same machine,
+//! through `/dev/shm` and its file permissions.
+
+pub mod args;
+pub mod client;
+pub mod error;
+pub mod guard;
+pub mod rate;
+pub mod server;
+pub mod token;
+
+pub use args::{ClientSecurityArgs, ServerSecurityArgs};
+pub use client::{AuthChannel, ClientAuth, ClientSecurity};
+pub use error::{Result, SecurityError};
+pub use guard::Guard;
+pub use server::{ServerSecurity, TlsIdentity};
+pub use token::{TOKEN_ENV, Token};
