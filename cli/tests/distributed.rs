@@ -1,7 +1,8 @@
 //! The distributed run as real processes: `foundobj train` starts a reward server, the
 //! learner and two actors, over shared memory and over loopback gRPC; one actor is killed
 //! with SIGKILL mid-run and must be restarted, and at the end every trajectory the learner
-//! accepted is counted exactly once in metrics.csv. With one actor and a fixed seed, the
+//! accepted is counted exactly once in metrics.csv (with a shared token in FOUNDOBJ_TOKEN,
+//! which the gRPC run then requires). With one actor and a fixed seed, the
 //! distributed run gives the metrics of `--single-process`.
 
 use std::path::{Path, PathBuf};
@@ -85,6 +86,9 @@ fn kill_an_actor_mid_run(transport: &str) {
         .args(["--config", s(&tmp.path().join("cfg.toml"))])
         .args(["--iterations", &iterations.to_string(), "--actors", "2"])
         .args(["--transport", transport, "--task-deadline-s", "20"])
+        // Over gRPC the run is authenticated: the reward server and the learner require the
+        // token they inherit, and the actors send it to both.
+        .env("FOUNDOBJ_TOKEN", "distributed-test-token-0123456789")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
