@@ -44,6 +44,13 @@ spec:
                   fieldPath: metadata.name
             - name: HOME
               value: /tmp
+            # The shared token (sent to the learner and the reward servers);
+            # see deploy/README.md, Security.
+            - name: FOUNDOBJ_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: foundobj-token
+                  key: token
             - name: RUST_LOG
               value: info
           # No probes: an actor serves nothing; it exits non-zero when the learner stays

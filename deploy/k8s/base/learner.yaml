@@ -61,6 +61,13 @@ spec:
           env:
             - name: HOME
               value: /tmp
+            # The shared token (required: the learner listens on 0.0.0.0);
+            # see deploy/README.md, Security.
+            - name: FOUNDOBJ_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: foundobj-token
+                  key: token
             - name: RUST_LOG
               value: info
           ports:
