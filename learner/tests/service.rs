@@ -41,7 +41,12 @@ async fn start(
     ));
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    tokio::spawn(serve_grpc(state.clone(), listener, std::future::pending()));
+    tokio::spawn(serve_grpc(
+        state.clone(),
+        listener,
+        foundobj_learner::server::GrpcOptions::default(),
+        std::future::pending(),
+    ));
     let client = LearnerServiceClient::connect(format!("http://{addr}"))
         .await
         .unwrap();

@@ -12,6 +12,8 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use foundobj_security::ClientSecurity;
+
 use crate::client::RewardClient;
 use crate::error::{Error, Result};
 
@@ -76,6 +78,7 @@ pub struct RewardPool {
     endpoints: Mutex<Vec<Endpoint>>,
     timeout: Duration,
     max_message_bytes: usize,
+    security: ClientSecurity,
 }
 
 impl RewardPool {
@@ -85,6 +88,7 @@ impl RewardPool {
         addresses: &[String],
         timeout: Duration,
         max_message_bytes: usize,
+        security: &ClientSecurity,
     ) -> Result<Arc<Self>> {
         if addresses.is_empty() {
             return Err(Error::invalid("no reward server address"));
@@ -94,6 +98,7 @@ impl RewardPool {
             endpoints: Mutex::new(Vec::new()),
             timeout,
             max_message_bytes,
+            security: security.clone(),
         });
         pool.refresh().await?;
         Ok(pool)
@@ -129,7 +134,9 @@ impl RewardPool {
                 next.push(e.clone());
                 continue;
             }
-            match RewardClient::connect(&key, self.timeout, self.max_message_bytes).await {
+            match RewardClient::connect(&key, self.timeout, self.max_message_bytes, &self.security)
+                .await
+            {
                 Ok(client) => {
                     tracing::info!(endpoint = %key, "reward server added");
                     next.push(Endpoint { key, client });

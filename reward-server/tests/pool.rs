@@ -37,9 +37,14 @@ async fn scenes_are_routed_to_one_server_each() {
         format!("http://{}", l.local_addr().unwrap())
     };
     let addresses = vec![a.grpc.clone(), b.grpc.clone(), dead];
-    let pool = RewardPool::connect(&addresses, Duration::from_secs(5), 64 << 20)
-        .await
-        .unwrap();
+    let pool = RewardPool::connect(
+        &addresses,
+        Duration::from_secs(5),
+        64 << 20,
+        &Default::default(),
+    )
+    .await
+    .unwrap();
     let mut endpoints = pool.endpoints();
     endpoints.sort();
     let mut live = vec![a.grpc.clone(), b.grpc.clone()];
@@ -91,6 +96,7 @@ async fn scenes_are_routed_to_one_server_each() {
         &[format!("dns://localhost:{port}")],
         Duration::from_secs(5),
         64 << 20,
+        &Default::default(),
     )
     .await
     .unwrap();
@@ -103,9 +109,14 @@ async fn scenes_are_routed_to_one_server_each() {
         let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
         format!("http://{}", l.local_addr().unwrap())
     };
-    let err = RewardPool::connect(&[closed], Duration::from_secs(2), 1 << 20)
-        .await
-        .unwrap_err();
+    let err = RewardPool::connect(
+        &[closed],
+        Duration::from_secs(2),
+        1 << 20,
+        &Default::default(),
+    )
+    .await
+    .unwrap_err();
     assert!(
         err.to_string().contains("no reward server answers"),
         "{err}"

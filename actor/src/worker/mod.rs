@@ -58,6 +58,8 @@ pub struct WorkerOptions {
     pub threads: usize,
     /// Give up when the learner or the reward server cannot be reached for this long.
     pub give_up_after: Duration,
+    /// Token and TLS for the learner and the reward server.
+    pub security: foundobj_security::ClientSecurity,
 }
 
 /// What an actor did.
@@ -112,7 +114,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     let give_up = options.give_up_after;
     let incarnation = incarnation();
     let link = with_retry(&runtime, give_up, "connecting to the learner", || {
-        LearnerLink::connect(&options.learner, Duration::from_secs(5))
+        LearnerLink::connect(&options.learner, Duration::from_secs(5), &options.security)
     })?;
     let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_string())
@@ -160,9 +162,14 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         give_up,
         "connecting to the reward servers",
         || async {
-            RewardPool::connect(&reward_addresses, Duration::from_secs(60), 1 << 30)
-                .await
-                .map_err(|e| ActorError::Unavailable(e.to_string()))
+            RewardPool::connect(
+                &reward_addresses,
+                Duration::from_secs(60),
+                1 << 30,
+                &options.security,
+            )
+            .await
+            .map_err(|e| ActorError::Unavailable(e.to_string()))
         },
     )?;
     {

@@ -87,12 +87,25 @@ fn measure(
     let _ = std::fs::remove_dir_all(&run);
     std::fs::create_dir_all(&run)?;
     let host_ip = |i: usize| topology.map_or("127.0.0.1".to_string(), |t| t.hosts()[i].ip.clone());
+    // Across namespace hosts the servers bind non-loopback addresses, which needs a token:
+    // the caller's FOUNDOBJ_TOKEN, or one made for this run.
+    let token = std::env::var("FOUNDOBJ_TOKEN").unwrap_or_else(|_| {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        format!(
+            "bench-{:032x}",
+            xxhash_rust::xxh3::xxh3_128(&nanos.to_le_bytes())
+        )
+    });
     let command = |host: usize, program: &str| -> anyhow::Result<Command> {
         let binary = sibling(program)?;
-        Ok(match topology {
+        let mut c = match topology {
             Some(t) => t.command(host, &binary.to_string_lossy()),
             None => Command::new(binary),
-        })
+        };
+        c.env("FOUNDOBJ_TOKEN", &token);
+        Ok(c)
     };
     let log = |name: &str| std::fs::File::create(run.join(format!("{name}.log")));
     let mut procs = Kill(Vec::new());
