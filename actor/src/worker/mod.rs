@@ -87,7 +87,19 @@ fn with_retry<T, F: std::future::Future<Output = Result<T>>>(
     runtime: &tokio::runtime::Runtime,
     give_up_after: Duration,
     what: &str,
+    f: impl FnMut() -> F,
+) -> Result<T> {
+    retry_recovering(runtime, give_up_after, what, f, || {})
+}
+
+/// [`with_retry`] that calls `recover` (outside the runtime) after every failed attempt, e.g.
+/// to reconnect to a learner that restarted.
+fn retry_recovering<T, F: std::future::Future<Output = Result<T>>>(
+    runtime: &tokio::runtime::Runtime,
+    give_up_after: Duration,
+    what: &str,
     mut f: impl FnMut() -> F,
+    mut recover: impl FnMut(),
 ) -> Result<T> {
     let start = Instant::now();
     let mut backoff = Duration::from_millis(50);
@@ -97,6 +109,7 @@ fn with_retry<T, F: std::future::Future<Output = Result<T>>>(
                 tracing::warn!(error = %e, retry_in_ms = backoff.as_millis() as u64, "{what}");
                 std::thread::sleep(backoff);
                 backoff = (backoff * 2).min(Duration::from_secs(2));
+                recover();
             }
             other => return other,
         }
@@ -113,14 +126,28 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         .map_err(|e| ActorError::Unavailable(format!("tokio runtime: {e}")))?;
     let give_up = options.give_up_after;
     let incarnation = incarnation();
-    let link = with_retry(&runtime, give_up, "connecting to the learner", || {
-        LearnerLink::connect(&options.learner, Duration::from_secs(5), &options.security)
-    })?;
+    let connect =
+        || LearnerLink::connect(&options.learner, Duration::from_secs(5), &options.security);
+    let link = std::cell::RefCell::new(with_retry(
+        &runtime,
+        give_up,
+        "connecting to the learner",
+        connect,
+    )?);
+    // After a failed call the link is made anew: a restarted learner is a new server (a new
+    // shared-memory service, a new WatchPolicy stream).
+    let reconnect = || {
+        if let Ok(fresh) = runtime.block_on(connect()) {
+            let _guard = runtime.enter();
+            fresh.watch(&options.id);
+            *link.borrow_mut() = fresh;
+        }
+    };
     let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_string())
         .unwrap_or_default();
     let join = with_retry(&runtime, give_up, "joining the learner", || {
-        let mut link = link.clone();
+        let mut link = link.borrow().clone();
         let request = pb::JoinRequest {
             actor_id: options.id.clone(),
             hostname: hostname.clone(),
@@ -141,7 +168,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     }
     {
         let _guard = runtime.enter();
-        link.watch(&options.id);
+        link.borrow().watch(&options.id);
     }
     let reward_addresses: Vec<String> = if options.reward.is_empty() {
         join.reward_address
@@ -198,11 +225,17 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             incarnation,
             wait_ms: 2000,
         };
-        let response = with_retry(&runtime, give_up, "asking for a task", || {
-            let mut link = link.clone();
-            let request = request.clone();
-            async move { link.next_task(request).await }
-        })?;
+        let response = retry_recovering(
+            &runtime,
+            give_up,
+            "asking for a task",
+            || {
+                let mut link = link.borrow().clone();
+                let request = request.clone();
+                async move { link.next_task(request).await }
+            },
+            reconnect,
+        )?;
         use pb::next_task_response::Result as R;
         let task = match response.result {
             Some(R::Task(t)) => t,
@@ -212,10 +245,16 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         let started = Instant::now();
         let policy_version = task.policy_version;
         if !worker.policies.contains_key(&policy_version) {
-            let weights = with_retry(&runtime, give_up, "fetching the policy", || {
-                let mut link = link.clone();
-                async move { link.policy(policy_version, Duration::from_secs(5)).await }
-            });
+            let weights = retry_recovering(
+                &runtime,
+                give_up,
+                "fetching the policy",
+                || {
+                    let mut link = link.borrow().clone();
+                    async move { link.policy(policy_version, Duration::from_secs(5)).await }
+                },
+                reconnect,
+            );
             match weights {
                 Ok(w) => worker.add_policy(policy_version, &w)?,
                 Err(ActorError::NotFound(e)) => {
@@ -247,11 +286,17 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             candidates_scored: sampled.candidates_scored as u32,
             seconds: started.elapsed().as_secs_f64(),
         };
-        let ack = with_retry(&runtime, give_up, "submitting trajectories", || {
-            let mut link = link.clone();
-            let batch = batch.clone();
-            async move { link.submit(batch).await }
-        })?;
+        let ack = retry_recovering(
+            &runtime,
+            give_up,
+            "submitting trajectories",
+            || {
+                let mut link = link.borrow().clone();
+                let batch = batch.clone();
+                async move { link.submit(batch).await }
+            },
+            reconnect,
+        )?;
         if ack.accepted {
             summary.tasks += 1;
             summary.trajectories += batch.trajectories.len() as u64;

@@ -100,14 +100,19 @@ pub struct Status {
     pub pseudo_masks: usize,
     /// Actors seen in the last 30 s.
     pub actors: usize,
-    /// Tasks issued again, over the whole run.
+    /// Tasks issued again by this learner process.
     pub tasks_reissued: u64,
-    /// Duplicate submissions dropped, over the whole run.
+    /// Duplicate submissions dropped by this learner process.
     pub submissions_duplicate: u64,
-    /// Malformed or unknown submissions refused, over the whole run.
+    /// Malformed submissions refused by this learner process.
     pub submissions_rejected: u64,
-    /// Trajectories accepted from actors, over the whole run.
+    /// Submissions naming a task this learner process never issued (e.g. from before a
+    /// restart).
+    pub submissions_unknown: u64,
+    /// Trajectories accepted from actors by this learner process (since `resumed_from`).
     pub trajectories_received: u64,
+    /// The iteration this learner process started from (0, or the checkpoint it resumed).
+    pub resumed_from: u64,
 }
 
 /// The gRPC side: LearnerService, health and reflection on `listener` until `shutdown`.
@@ -295,13 +300,11 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     result
 }
 
-/// Over-the-run counters for `status.json`.
+/// Counters of this learner process for `status.json` (the refusals come from the book).
 #[derive(Default)]
 struct Totals {
-    reissued: u64,
-    duplicates: u64,
-    rejected: u64,
     trajectories: u64,
+    resumed_from: u64,
 }
 
 fn write_status(
@@ -312,6 +315,10 @@ fn write_status(
 ) -> Result<()> {
     let last = learner.metrics().rows().last();
     let get = |c: &str| last.and_then(|r| r.get(c));
+    let (book, unknown) = {
+        let b = state.book.lock().unwrap_or_else(|e| e.into_inner());
+        (b.totals(), b.unknown())
+    };
     let status = Status {
         state: st,
         iteration: learner.iteration(),
@@ -323,10 +330,12 @@ fn write_status(
         trajectories_per_s: get("trajectories_per_s"),
         pseudo_masks: learner.store().counts().0,
         actors: state.live_actors(Duration::from_secs(30)),
-        tasks_reissued: totals.reissued,
-        submissions_duplicate: totals.duplicates,
-        submissions_rejected: totals.rejected,
+        tasks_reissued: book.reissued,
+        submissions_duplicate: book.duplicates,
+        submissions_rejected: book.rejected,
+        submissions_unknown: unknown,
         trajectories_received: totals.trajectories,
+        resumed_from: totals.resumed_from,
     };
     let text = serde_json::to_string_pretty(&status)
         .map_err(|e| LearnerError::Format(format!("encoding status.json: {e}")))?;
@@ -348,7 +357,10 @@ fn drive(
         .publish(learner.iteration(), weights.into());
     let mut plans: VecDeque<Plan> = VecDeque::new();
     let mut arrivals: HashMap<u64, Arrivals> = HashMap::new();
-    let mut totals = Totals::default();
+    let mut totals = Totals {
+        resumed_from: learner.iteration(),
+        ..Totals::default()
+    };
     write_status(learner, state, "training", &totals)?;
     'run: while !learner.done() && !stop.load(Ordering::Acquire) {
         let config = learner.config();
@@ -395,9 +407,6 @@ fn drive(
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .counters(it);
-        totals.reissued += counters.reissued;
-        totals.duplicates += counters.duplicates;
-        totals.rejected += counters.rejected;
         let lags: Vec<f64> = a
             .versions
             .iter()

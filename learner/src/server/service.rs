@@ -83,7 +83,11 @@ impl LearnerState {
         completions: std::sync::mpsc::Sender<Completed>,
     ) -> Self {
         LearnerState {
-            book: Mutex::new(TaskBook::default()),
+            book: Mutex::new(TaskBook::starting_at(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(1, |d| d.as_micros() as u64),
+            )),
             task_ready: Notify::new(),
             policies: Mutex::new(PolicyBoard::new(keep_policies)),
             finished: AtomicBool::new(false),

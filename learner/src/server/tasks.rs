@@ -92,6 +92,16 @@ impl Default for TaskBook {
 }
 
 impl TaskBook {
+    /// An empty book whose first task id is `first_id` (ids then count up). A learner that
+    /// restarts must not reuse the ids of its previous process, or a late submission of an old
+    /// task would close a new one: the server starts from the clock in microseconds.
+    pub fn starting_at(first_id: u64) -> Self {
+        TaskBook {
+            next_id: first_id.max(1),
+            ..TaskBook::default()
+        }
+    }
+
     /// Queues `message` (its `task_id` is assigned here) as task `index` of its iteration.
     pub fn add(&mut self, mut message: pb::RolloutTask, index: usize, limits: RecordLimits) -> u64 {
         let id = self.next_id;
@@ -224,6 +234,18 @@ impl TaskBook {
     /// The counters of `iteration`.
     pub fn counters(&self, iteration: u64) -> Counters {
         self.counters.get(&iteration).copied().unwrap_or_default()
+    }
+
+    /// The counters summed over every iteration, including refusals that arrived after their
+    /// iteration was finished.
+    pub fn totals(&self) -> Counters {
+        self.counters
+            .values()
+            .fold(Counters::default(), |t, c| Counters {
+                reissued: t.reissued + c.reissued,
+                duplicates: t.duplicates + c.duplicates,
+                rejected: t.rejected + c.rejected,
+            })
     }
 
     /// Submissions naming a task id this run never issued.

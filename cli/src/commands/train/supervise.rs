@@ -290,7 +290,8 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     // The learner.
     let learner_listen = match args.transport {
         Transport::Shm => format!("shm://{tag}-learner"),
-        Transport::Grpc => "127.0.0.1:0".to_string(),
+        // A fixed port: a restarted learner must be where the actors look for it.
+        Transport::Grpc => format!("127.0.0.1:{}", free_port()?),
     };
     let mut learner_args = vec![
         "--dataset".into(),
@@ -390,11 +391,35 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
             if status.success() {
                 break Ok(());
             }
-            break Err(anyhow::anyhow!(
-                "the learner failed ({status}); see {}:\n{}",
-                learner.log.display(),
-                tail(&learner.log)
-            ));
+            if interrupted || learner.restarts >= MAX_RESTARTS {
+                break Err(anyhow::anyhow!(
+                    "the learner failed ({status}); see {}:\n{}",
+                    learner.log.display(),
+                    tail(&learner.log)
+                ));
+            }
+            // Resume from the last checkpoint (or start again when there is none yet); the
+            // actors reconnect to the same address and old tasks are refused by id.
+            let resumable = out.join("checkpoints/state.json").is_file();
+            say(
+                &bar,
+                format!(
+                    "learner exited ({status}); restarting it {}",
+                    if resumable {
+                        "from its last checkpoint"
+                    } else {
+                        "from the start"
+                    }
+                ),
+            );
+            learner.restarts += 1;
+            if resumable && !learner.command.iter().any(|a| a == "--resume") {
+                learner.command.push("--resume".into());
+            }
+            if let Err(e) = learner.start(1, Duration::from_secs(300)) {
+                break Err(e);
+            }
+            write_processes(out, &reward, &learner, &actors)?;
         }
         if let Some(status) = reward.poll() {
             if reward.restarts >= MAX_RESTARTS {
@@ -444,7 +469,14 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     reward.stop(Duration::from_secs(10));
     let _ = std::fs::remove_file(out.join("processes.json"));
     outcome?;
-    summarise(out, &actors, &reward, start.elapsed(), interrupted)
+    summarise(
+        out,
+        &actors,
+        &reward,
+        &learner,
+        start.elapsed(),
+        interrupted,
+    )
 }
 
 /// Prints the summary and writes `summary.json`.
@@ -452,6 +484,7 @@ fn summarise(
     out: &Path,
     actors: &[Proc],
     reward: &Proc,
+    learner: &Proc,
     wall: Duration,
     interrupted: bool,
 ) -> anyhow::Result<()> {
@@ -467,6 +500,7 @@ fn summarise(
         "wall_s": wall.as_secs_f64(),
         "actor_restarts": restarts,
         "reward_server_restarts": reward.restarts,
+        "learner_restarts": learner.restarts,
         "status": status,
         "eval": eval,
     });
