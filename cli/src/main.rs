@@ -51,13 +51,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    foundobj::process::init_tracing();
     match Cli::parse().command {
         Command::Synth(command) => commands::synth::run(command),
         Command::Prepare(args) => commands::prepare::run(*args),

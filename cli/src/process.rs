@@ -1,4 +1,4 @@
-//! What the process binaries (`learner`, `actor`) share: logging to stderr and a stop flag
+//! What the process binaries (`foundobj`, `learner`, `actor`) share: logging to stderr and a stop flag
 //! raised by SIGINT or SIGTERM (a second signal exits at once).
 
 use std::sync::Arc;

@@ -13,12 +13,11 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::Value;
 
+mod common;
+use common::{json, s, tiny_dataset};
+
 fn foundobj() -> Command {
     Command::new(env!("CARGO_BIN_EXE_foundobj"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// Small batches and few trajectories: an iteration takes about a second.
@@ -34,29 +33,8 @@ min_kept = 4
 "#;
 
 fn dataset(dir: &Path) -> PathBuf {
-    let out = dir.join("ds");
-    let status = foundobj()
-        .args([
-            "synth",
-            "scenes",
-            "--out",
-            s(&out),
-            "--scenes",
-            "2",
-            "--seed",
-            "3",
-        ])
-        .args(["--min-points", "12000", "--max-points", "16000"])
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success());
     std::fs::write(dir.join("cfg.toml"), CONFIG).unwrap();
-    out
-}
-
-fn json(path: &Path) -> Option<Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+    tiny_dataset(dir, 2, 3)
 }
 
 /// metrics.csv as (header, rows).

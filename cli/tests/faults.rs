@@ -6,7 +6,6 @@
 //! learner process counted each trajectory it accepted once, and the checkpoints and the
 //! pseudo-label store load.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -14,13 +13,8 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::Value;
 
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn json(path: &Path) -> Option<Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
-}
+mod common;
+use common::{json, s, tiny_dataset};
 
 fn signal(pid: u64, sig: Signal) {
     let _ = kill(Pid::from_raw(pid as i32), sig);
@@ -29,23 +23,7 @@ fn signal(pid: u64, sig: Signal) {
 #[test]
 fn the_run_survives_killed_and_stopped_processes() {
     let tmp = tempfile::tempdir().unwrap();
-    let ds = tmp.path().join("ds");
-    let ok = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "synth",
-            "scenes",
-            "--out",
-            s(&ds),
-            "--scenes",
-            "2",
-            "--seed",
-            "3",
-        ])
-        .args(["--min-points", "12000", "--max-points", "16000"])
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(ok.success());
+    let ds = tiny_dataset(tmp.path(), 2, 3);
     let cfg = tmp.path().join("cfg.toml");
     std::fs::write(
         &cfg,

@@ -4,16 +4,13 @@
 //! few seconds and comes back; the run must complete with every accepted trajectory counted
 //! once. Needs root (CAP_NET_ADMIN); elsewhere the test says why and does nothing.
 
-use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use foundobj::netns::Topology;
-use serde_json::Value;
 
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{json, s, tiny_dataset};
 
 fn bin(name: &str) -> &'static str {
     match name {
@@ -36,10 +33,6 @@ impl Drop for Procs {
     }
 }
 
-fn json(path: &Path) -> Option<Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
-}
-
 const TOKEN: &str = "multihost-test-token";
 
 #[test]
@@ -49,23 +42,7 @@ fn a_run_across_namespace_hosts_survives_a_link_flap() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let ds = tmp.path().join("ds");
-    let ok = std::process::Command::new(bin("foundobj"))
-        .args([
-            "synth",
-            "scenes",
-            "--out",
-            s(&ds),
-            "--scenes",
-            "2",
-            "--seed",
-            "3",
-        ])
-        .args(["--min-points", "12000", "--max-points", "16000"])
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(ok.success());
+    let ds = tiny_dataset(tmp.path(), 2, 3);
     let cfg = tmp.path().join("cfg.toml");
     std::fs::write(
         &cfg,
@@ -183,7 +160,13 @@ fn a_run_across_namespace_hosts_survives_a_link_flap() {
     for c in procs.0.iter_mut().skip(2) {
         loop {
             if let Some(st) = c.try_wait().unwrap() {
-                assert!(st.success(), "an actor failed; logs in {}", logs.display());
+                let log = |n: &str| std::fs::read_to_string(logs.join(n)).unwrap_or_default();
+                assert!(
+                    st.success(),
+                    "an actor failed:\n{}\n{}",
+                    log("actor-0.log"),
+                    log("actor-1.log")
+                );
                 break;
             }
             assert!(Instant::now() < deadline, "an actor did not exit");

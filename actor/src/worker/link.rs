@@ -24,7 +24,7 @@ pub enum LearnerLink {
     /// gRPC, with a WatchPolicy stream filling `policies` in the background.
     Grpc {
         /// The client.
-        client: LearnerServiceClient<AuthChannel>,
+        client: Box<LearnerServiceClient<AuthChannel>>,
         /// Versions pushed by the learner.
         policies: PolicyCache,
     },
@@ -34,9 +34,12 @@ pub enum LearnerLink {
 
 fn status(s: tonic::Status) -> ActorError {
     match s.code() {
-        tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled => {
-            ActorError::Unavailable(format!("learner: {}", s.message()))
-        }
+        // Worth another try: the learner is away, restarting, or the network dropped a call.
+        tonic::Code::Unavailable
+        | tonic::Code::Unknown
+        | tonic::Code::Cancelled
+        | tonic::Code::DeadlineExceeded
+        | tonic::Code::Aborted => ActorError::Unavailable(format!("learner: {}", s.message())),
         tonic::Code::NotFound => ActorError::NotFound(s.message().to_string()),
         _ => ActorError::Invalid(format!("learner: {}", s.message())),
     }
@@ -73,9 +76,11 @@ impl LearnerLink {
             ActorError::Unavailable(format!("cannot reach the learner at {uri}: {e}"))
         })?;
         Ok(LearnerLink::Grpc {
-            client: LearnerServiceClient::new(security.wrap(channel))
-                .max_decoding_message_size(MAX_MESSAGE)
-                .max_encoding_message_size(MAX_MESSAGE),
+            client: Box::new(
+                LearnerServiceClient::new(security.wrap(channel))
+                    .max_decoding_message_size(MAX_MESSAGE)
+                    .max_encoding_message_size(MAX_MESSAGE),
+            ),
             policies: PolicyCache::default(),
         })
     }

@@ -1,7 +1,6 @@
 //! `actor`: a rollout worker of a distributed run (see `--help`).
 
-#[path = "../process.rs"]
-mod process;
+use foundobj::process;
 
 use std::path::PathBuf;
 use std::time::Duration;

@@ -1,7 +1,6 @@
 //! `learner`: the learner process of a distributed run (see `--help`).
 
-#[path = "../process.rs"]
-mod process;
+use foundobj::process;
 
 use std::path::PathBuf;
 use std::time::Duration;

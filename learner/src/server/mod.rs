@@ -342,6 +342,17 @@ fn write_status(
     write_atomic(&learner.run_dir().root.join("status.json"), text.as_bytes())
 }
 
+/// Publishes the learner's current policy as version `iteration`.
+fn publish(learner: &Learner<'_>, state: &LearnerState) -> Result<()> {
+    let weights = learner.policy_weights()?;
+    state
+        .policies
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .publish(learner.iteration(), weights.into());
+    Ok(())
+}
+
 /// The training loop of the learner process.
 fn drive(
     learner: &mut Learner<'_>,
@@ -349,12 +360,7 @@ fn drive(
     rx: &std::sync::mpsc::Receiver<Completed>,
     stop: &AtomicBool,
 ) -> Result<Option<PseudoEval>> {
-    let weights = learner.policy_weights()?;
-    state
-        .policies
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .publish(learner.iteration(), weights.into());
+    publish(learner, state)?;
     let mut plans: VecDeque<Plan> = VecDeque::new();
     let mut arrivals: HashMap<u64, Arrivals> = HashMap::new();
     let mut totals = Totals {
@@ -429,12 +435,7 @@ fn drive(
         };
         let results: Vec<Sampled> = a.results.into_values().collect();
         learner.finish(plan, results, Some(stats))?;
-        let weights = learner.policy_weights()?;
-        state
-            .policies
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .publish(learner.iteration(), weights.into());
+        publish(learner, state)?;
         learner.after_iteration()?;
         write_status(learner, state, "training", &totals)?;
     }

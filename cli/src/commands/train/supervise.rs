@@ -12,8 +12,7 @@ use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -206,32 +205,6 @@ fn write_processes(
     Ok(())
 }
 
-/// Sets the flag on the first SIGINT/SIGTERM.
-fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_io()
-        .build()?;
-    std::thread::spawn(move || {
-        runtime.block_on(async move {
-            use tokio::signal::unix::{SignalKind, signal};
-            let (Ok(mut int), Ok(mut term)) = (
-                signal(SignalKind::interrupt()),
-                signal(SignalKind::terminate()),
-            ) else {
-                return;
-            };
-            tokio::select! {
-                _ = int.recv() => {}
-                _ = term.recv() => {}
-            }
-            flag.store(true, Ordering::Release);
-        });
-    });
-    Ok(stop)
-}
-
 fn read_status(out: &Path) -> Option<Value> {
     serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).ok()?).ok()
 }
@@ -250,7 +223,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     }
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let stop = stop_flag()?;
+    let stop = foundobj::process::stop_on_signals()?;
     let tag = format!("foundobj-{}", std::process::id());
     let dataset = config.dataset.display().to_string();
 
