@@ -2,6 +2,7 @@
 //! sends the token.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::interceptor::InterceptedService;
@@ -57,15 +58,18 @@ pub struct ClientSecurity {
 pub type AuthChannel = InterceptedService<Channel, ClientAuth>;
 
 /// The client interceptor: adds `authorization: Bearer <token>` when a token is configured.
+/// (Boxed behind an `Arc`: one pointer, so clients stay small.)
 #[derive(Clone, Debug, Default)]
 pub struct ClientAuth {
-    header: Option<MetadataValue<Ascii>>,
+    header: Option<Arc<MetadataValue<Ascii>>>,
 }
 
 impl tonic::service::Interceptor for ClientAuth {
     fn call(&mut self, mut request: Request<()>) -> Result<Request<()>, Status> {
         if let Some(h) = &self.header {
-            request.metadata_mut().insert(AUTHORIZATION, h.clone());
+            request
+                .metadata_mut()
+                .insert(AUTHORIZATION, MetadataValue::clone(h));
         }
         Ok(request)
     }
@@ -128,9 +132,11 @@ impl ClientSecurity {
     pub fn interceptor(&self) -> ClientAuth {
         ClientAuth {
             header: self.token.as_ref().map(|t| {
-                format!("Bearer {}", t.as_str())
-                    .parse()
-                    .expect("a token is visible ASCII, a valid header value")
+                Arc::new(
+                    format!("Bearer {}", t.as_str())
+                        .parse()
+                        .expect("a token is visible ASCII, a valid header value"),
+                )
             }),
         }
     }
