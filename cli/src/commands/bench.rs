@@ -1,5 +1,8 @@
 //! `foundobj bench`: whole-system figures. `bench reward` measures the round trip to a
-//! running reward server over one transport.
+//! running reward server over one transport; `bench load` ([`load`]) is the reward server's
+//! load test.
+
+mod load;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -18,6 +21,9 @@ use reward_server::shm::{ShmClient, parse_address};
 pub enum Command {
     /// Round trip (p50/p99) and candidates/s of Score requests to a running reward server.
     Reward(RewardArgs),
+    /// Load test of a reward server started here: concurrent gRPC and shared-memory clients
+    /// with valid and invalid requests; latency, status codes by kind, resident memory.
+    Load(load::LoadArgs),
 }
 
 /// Which transport to measure.
@@ -102,6 +108,7 @@ fn percentile(sorted: &[Duration], q: f64) -> Duration {
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Reward(args) => reward(args),
+        Command::Load(args) => load::run(args),
     }
 }
 

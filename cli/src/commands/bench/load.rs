@@ -1,0 +1,604 @@
+//! `foundobj bench load`: the load test of the reward server. It starts a real server in this
+//! process (gRPC on 127.0.0.1:0 with a shared token, and shared memory), then for a fixed time
+//! drives it with concurrent clients over both transports sending a mix of valid requests and
+//! invalid ones of known kinds, and reports latency percentiles, the status codes by kind, and
+//! the resident memory over the run. It fails when a valid request failed, an invalid one got
+//! another status than its kind's, or memory grew in the second half of the run.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use foundobj_core::dataset::Dataset;
+use foundobj_proto::v1 as pb;
+use foundobj_security::{ClientSecurity, ServerSecurity, Token};
+use pb::reward_request::Call;
+use rand::{Rng, SeedableRng};
+use reward_server::batching::BatchConfig;
+use reward_server::client::RewardClient;
+use reward_server::handler::{Limits, RewardHandler};
+use reward_server::metrics::Metrics;
+use reward_server::scoring::{RewardRule, SceneSource, ScoringConfig, ScoringCore};
+use reward_server::server::{Listen, RunningServer, ServerOptions};
+use tonic::Code;
+
+use super::{draw_candidates, percentile};
+
+/// Arguments of `bench load`.
+#[derive(clap::Args, Debug)]
+pub struct LoadArgs {
+    /// Dataset the server reads; the scene is loaded before the load starts.
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Scene the valid requests score (default: the dataset's first scene).
+    #[arg(long)]
+    scene: Option<String>,
+    /// Seconds of load.
+    #[arg(long, default_value_t = 60.0)]
+    duration_s: f64,
+    /// Concurrent gRPC clients, one connection each.
+    #[arg(long, default_value_t = 64)]
+    grpc_clients: usize,
+    /// Concurrent shared-memory clients.
+    #[arg(long, default_value_t = 8)]
+    shm_clients: usize,
+    /// Share of invalid requests, percent.
+    #[arg(long, default_value_t = 20.0)]
+    invalid_percent: f64,
+    /// The server's reward rule (`or`, `and` and `geometric-only` run the shipped centre
+    /// field).
+    #[arg(long, default_value = "semantic-only")]
+    rule: String,
+    /// The server's --max-message-bytes; the oversized requests exceed it by 1 KiB.
+    #[arg(long, default_value_t = 1 << 20)]
+    max_message_bytes: usize,
+    /// Fail when the largest resident set of the run's second half exceeds that of its first
+    /// half by more than this, MiB.
+    #[arg(long, default_value_t = 64.0)]
+    max_rss_growth_mib: f64,
+    /// Seed of the request mix.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What a request is, and so which status it must get.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Kind {
+    Score,
+    GetBank,
+    ListScenes,
+    UnknownScene,
+    BadSuperpoint,
+    DuplicateSuperpoint,
+    EmptyCandidate,
+    PathSceneId,
+    Oversized,
+    WrongToken,
+}
+
+/// The invalid kinds; the last (a wrong token) is gRPC only.
+const INVALID: [Kind; 7] = [
+    Kind::UnknownScene,
+    Kind::BadSuperpoint,
+    Kind::DuplicateSuperpoint,
+    Kind::EmptyCandidate,
+    Kind::PathSceneId,
+    Kind::Oversized,
+    Kind::WrongToken,
+];
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Score => "score",
+            Kind::GetBank => "get_bank",
+            Kind::ListScenes => "list_scenes",
+            Kind::UnknownScene => "unknown_scene",
+            Kind::BadSuperpoint => "superpoint_out_of_range",
+            Kind::DuplicateSuperpoint => "duplicate_superpoint",
+            Kind::EmptyCandidate => "empty_candidate",
+            Kind::PathSceneId => "path_as_scene_id",
+            Kind::Oversized => "oversized",
+            Kind::WrongToken => "wrong_token",
+        }
+    }
+
+    fn expected(self) -> Code {
+        match self {
+            Kind::Score | Kind::GetBank | Kind::ListScenes => Code::Ok,
+            Kind::UnknownScene => Code::NotFound,
+            Kind::WrongToken => Code::Unauthenticated,
+            _ => Code::InvalidArgument,
+        }
+    }
+
+    fn valid(self) -> bool {
+        self.expected() == Code::Ok
+    }
+}
+
+/// One answered request.
+#[derive(Clone, Copy)]
+struct Sample {
+    kind: Kind,
+    code: Code,
+    micros: u64,
+}
+
+/// What every client needs to build requests.
+struct Workload {
+    scene: String,
+    num_superpoints: u32,
+    candidates: Vec<Vec<u32>>,
+    invalid: f64,
+    oversized_len: usize,
+    end: Instant,
+}
+
+fn candidate(scene: &str, superpoints: Vec<u32>) -> pb::Candidate {
+    pb::Candidate {
+        scene_id: scene.to_string(),
+        superpoints,
+    }
+}
+
+impl Workload {
+    /// One of the drawn connected candidates.
+    fn some(&self, rng: &mut impl Rng) -> Vec<u32> {
+        self.candidates[rng.random_range(0..self.candidates.len())].clone()
+    }
+
+    fn pick(&self, rng: &mut impl Rng, grpc: bool) -> Kind {
+        if rng.random_bool(self.invalid) {
+            let n = if grpc {
+                INVALID.len()
+            } else {
+                INVALID.len() - 1
+            };
+            INVALID[rng.random_range(0..n)]
+        } else {
+            match rng.random_range(0..10) {
+                0 => Kind::GetBank,
+                1 => Kind::ListScenes,
+                _ => Kind::Score,
+            }
+        }
+    }
+
+    fn call(&self, kind: Kind, rng: &mut impl Rng) -> Call {
+        let score = |c: Vec<pb::Candidate>| Call::Score(pb::ScoreRequest { candidates: c });
+        match kind {
+            Kind::Score => {
+                let n = rng.random_range(1..=4);
+                let mut c = Vec::with_capacity(n);
+                for _ in 0..n {
+                    c.push(candidate(&self.scene, self.some(rng)));
+                }
+                score(c)
+            }
+            Kind::GetBank => Call::GetBank(pb::GetBankRequest {
+                scene_id: self.scene.clone(),
+            }),
+            Kind::ListScenes | Kind::WrongToken => Call::ListScenes(pb::ListScenesRequest {}),
+            Kind::UnknownScene => score(vec![candidate("no-such-scene", self.some(rng))]),
+            Kind::BadSuperpoint => score(vec![candidate(
+                &self.scene,
+                vec![0, self.num_superpoints + 7],
+            )]),
+            Kind::DuplicateSuperpoint => {
+                let s = self.some(rng)[0];
+                score(vec![candidate(&self.scene, vec![s, s])])
+            }
+            Kind::EmptyCandidate => score(vec![candidate(&self.scene, Vec::new())]),
+            Kind::PathSceneId => {
+                const IDS: [&str; 4] = ["../../etc/passwd", "/etc/passwd", "scenes/../x", ".."];
+                Call::LoadScene(pb::LoadSceneRequest {
+                    scene_id: IDS[rng.random_range(0..IDS.len())].into(),
+                    inline: None,
+                    replace: true,
+                })
+            }
+            Kind::Oversized => score(vec![candidate(
+                &"x".repeat(self.oversized_len),
+                self.some(rng),
+            )]),
+        }
+    }
+}
+
+/// One client: requests back to back until the end of the run.
+async fn client(
+    work: Arc<Workload>,
+    mut good: RewardClient,
+    mut bad: Option<RewardClient>,
+    seed: u64,
+) -> Vec<Sample> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut samples = Vec::new();
+    while Instant::now() < work.end {
+        let kind = work.pick(&mut rng, bad.is_some());
+        let call = work.call(kind, &mut rng);
+        let client = match (kind, bad.as_mut()) {
+            (Kind::WrongToken, Some(b)) => b,
+            _ => &mut good,
+        };
+        let start = Instant::now();
+        let result = client.call(call).await;
+        let micros = start.elapsed().as_micros() as u64;
+        let code = match result {
+            Ok(pb::reward_reply::Result::Error(s)) => Code::from(s.code),
+            Ok(_) => Code::Ok,
+            Err(e) => e.code(),
+        };
+        samples.push(Sample { kind, code, micros });
+    }
+    samples
+}
+
+/// `VmRSS` and `VmHWM` of this process, KiB.
+fn memory_kib() -> (u64, u64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap_or(0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+fn mib(kib: u64) -> f64 {
+    kib as f64 / 1024.0
+}
+
+/// Latency figures of `samples`, µs.
+fn latency(samples: &[&Sample]) -> serde_json::Value {
+    if samples.is_empty() {
+        return serde_json::json!(null);
+    }
+    let mut t: Vec<Duration> = samples
+        .iter()
+        .map(|s| Duration::from_micros(s.micros))
+        .collect();
+    t.sort();
+    serde_json::json!({
+        "p50_us": percentile(&t, 0.50).as_micros() as u64,
+        "p99_us": percentile(&t, 0.99).as_micros() as u64,
+        "max_us": t[t.len() - 1].as_micros() as u64,
+    })
+}
+
+fn server_core(rule: RewardRule) -> anyhow::Result<ScoringCore> {
+    let config = ScoringConfig {
+        rule,
+        ..ScoringConfig::default()
+    };
+    Ok(if rule == RewardRule::SemanticOnly {
+        ScoringCore::new(config)?
+    } else {
+        let path = foundobj_models::center_field::default_checkpoint();
+        let cf = foundobj_models::center_field::CenterField::load(&path, tch::Device::Cpu)
+            .with_context(|| format!("loading the centre field {}", path.display()))?;
+        ScoringCore::with_center_field(config, cf)?
+    })
+}
+
+/// Runs the load test.
+pub fn run(args: LoadArgs) -> anyhow::Result<()> {
+    if args.grpc_clients + args.shm_clients == 0 || args.duration_s <= 0.0 {
+        bail!("--duration-s must be > 0 and there must be at least one client");
+    }
+    if !(0.0..=100.0).contains(&args.invalid_percent) {
+        bail!("--invalid-percent must be within 0..100");
+    }
+    let rule: RewardRule = args
+        .rule
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--rule: {e}"))?;
+    let ds = Dataset::open(&args.dataset)?;
+    let scene_id = match &args.scene {
+        Some(s) => s.clone(),
+        None => ds
+            .scene_names()
+            .into_iter()
+            .next()
+            .context("the dataset has no scenes")?,
+    };
+    let scene = ds.load_scene(&scene_id)?;
+    let num_superpoints = scene.num_superpoints() as u32;
+    let candidates = draw_candidates(&scene, 4096, 4, args.seed);
+    let core = server_core(rule)?;
+    core.load_scene_from(&scene_id, scene, SceneSource::Dataset)?;
+
+    let token_text = format!(
+        "load-{:016x}{:016x}",
+        rand::rng().random::<u64>(),
+        rand::rng().random::<u64>()
+    );
+    let token = Token::parse(&token_text, "bench load")?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let shm_name = format!("foundobj-load-{}", std::process::id());
+    let report = runtime.block_on(async {
+        let handler = Arc::new(RewardHandler::new(
+            Arc::new(core),
+            Some(ds),
+            BatchConfig::default(),
+            Limits {
+                max_message_bytes: args.max_message_bytes,
+                ..Limits::default()
+            },
+            Arc::new(Metrics::new()?),
+        )?);
+        let server = RunningServer::start(
+            handler,
+            ServerOptions {
+                listen: vec![
+                    Listen::Grpc("127.0.0.1:0".parse()?),
+                    Listen::Shm(shm_name.clone()),
+                ],
+                security: ServerSecurity::new(Some(token.clone()), None, 0.0, 0),
+                ..ServerOptions::default()
+            },
+        )
+        .await?;
+        let grpc = format!("http://{}", server.grpc_addrs()[0]);
+        let timeout = Duration::from_secs(30);
+        let max = args.max_message_bytes * 4;
+        let right = ClientSecurity::new(Some(token.clone()), None);
+        let wrong = ClientSecurity::new(
+            Some(Token::parse("load-wrong-token-0000000000", "bench load")?),
+            None,
+        );
+        let mut clients = Vec::new();
+        for _ in 0..args.grpc_clients {
+            clients.push((
+                RewardClient::connect(&grpc, timeout, max, &right).await?,
+                Some(RewardClient::connect(&grpc, timeout, max, &wrong).await?),
+                "grpc",
+            ));
+        }
+        for _ in 0..args.shm_clients {
+            let address = format!("shm://{shm_name}");
+            clients.push((
+                RewardClient::connect(&address, timeout, max, &right).await?,
+                None,
+                "shm",
+            ));
+        }
+        let (rss_before, _) = memory_kib();
+        let start = Instant::now();
+        let duration = Duration::from_secs_f64(args.duration_s);
+        let work = Arc::new(Workload {
+            scene: scene_id.clone(),
+            num_superpoints,
+            candidates,
+            invalid: args.invalid_percent / 100.0,
+            oversized_len: args.max_message_bytes + 1024,
+            end: start + duration,
+        });
+        // Resident memory four times a second.
+        let rss_samples: Arc<Mutex<Vec<(f64, u64)>>> = Arc::default();
+        let sampler = {
+            let rss_samples = rss_samples.clone();
+            let end = work.end;
+            tokio::spawn(async move {
+                while Instant::now() < end {
+                    let (rss, _) = memory_kib();
+                    rss_samples
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .push((start.elapsed().as_secs_f64(), rss));
+                    tokio::time::sleep(Duration::from_millis(250)).await;
+                }
+            })
+        };
+        let tasks: Vec<_> = clients
+            .into_iter()
+            .enumerate()
+            .map(|(i, (good, bad, transport))| {
+                let work = work.clone();
+                let seed = args.seed.wrapping_mul(1000).wrapping_add(i as u64);
+                tokio::spawn(async move { (transport, client(work, good, bad, seed).await) })
+            })
+            .collect();
+        let mut by_transport: BTreeMap<&str, Vec<Sample>> = BTreeMap::new();
+        for t in tasks {
+            let (transport, samples) = t.await?;
+            by_transport.entry(transport).or_default().extend(samples);
+        }
+        let wall = start.elapsed().as_secs_f64();
+        sampler.await?;
+        let (rss_end, hwm) = memory_kib();
+        server.shutdown().await?;
+        let rss = rss_samples
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        anyhow::Ok(summarise(
+            &args,
+            &by_transport,
+            wall,
+            rss_before,
+            rss_end,
+            hwm,
+            &rss,
+        ))
+    })?;
+    let ok = report["ok"].as_bool().unwrap_or(false);
+    if args.json {
+        println!("{report}");
+    } else {
+        print_tables(&report);
+    }
+    if !ok {
+        bail!(
+            "the load test failed: {} valid requests failed, {} invalid ones got another status \
+             than their kind's, resident memory grew {:.1} MiB in the second half (limit {} MiB)",
+            report["valid_failed"],
+            report["unexpected_status"],
+            report["rss_mib"]["second_half_growth"]
+                .as_f64()
+                .unwrap_or(0.0),
+            args.max_rss_growth_mib
+        );
+    }
+    Ok(())
+}
+
+fn summarise(
+    args: &LoadArgs,
+    by_transport: &BTreeMap<&str, Vec<Sample>>,
+    wall: f64,
+    rss_before: u64,
+    rss_end: u64,
+    hwm: u64,
+    rss: &[(f64, u64)],
+) -> serde_json::Value {
+    let mut transports = serde_json::Map::new();
+    let mut kinds: BTreeMap<Kind, (u64, u64, BTreeMap<String, u64>)> = BTreeMap::new();
+    let mut errors_by_code: BTreeMap<String, u64> = BTreeMap::new();
+    let (mut valid_failed, mut unexpected, mut total) = (0u64, 0u64, 0u64);
+    for (transport, samples) in by_transport {
+        let valid: Vec<&Sample> = samples.iter().filter(|s| s.kind.valid()).collect();
+        let invalid: Vec<&Sample> = samples.iter().filter(|s| !s.kind.valid()).collect();
+        let failed = valid.iter().filter(|s| s.code != Code::Ok).count();
+        transports.insert(
+            transport.to_string(),
+            serde_json::json!({
+                "requests": samples.len(),
+                "valid": valid.len(),
+                "valid_failed": failed,
+                "valid_latency": latency(&valid),
+                "invalid": invalid.len(),
+                "invalid_latency": latency(&invalid),
+            }),
+        );
+        for s in samples {
+            total += 1;
+            let entry = kinds.entry(s.kind).or_default();
+            entry.0 += 1;
+            if s.code == s.kind.expected() {
+                entry.1 += 1;
+            } else {
+                *entry.2.entry(format!("{:?}", s.code)).or_default() += 1;
+                if s.kind.valid() {
+                    valid_failed += 1;
+                } else {
+                    unexpected += 1;
+                }
+            }
+            if s.code != Code::Ok {
+                *errors_by_code.entry(format!("{:?}", s.code)).or_default() += 1;
+            }
+        }
+    }
+    let kinds: serde_json::Map<String, serde_json::Value> = kinds
+        .into_iter()
+        .map(|(k, (count, as_expected, other))| {
+            (
+                k.name().to_string(),
+                serde_json::json!({
+                    "expected": format!("{:?}", k.expected()),
+                    "count": count,
+                    "as_expected": as_expected,
+                    "other": other,
+                }),
+            )
+        })
+        .collect();
+    let half = args.duration_s / 2.0;
+    let max_in = |keep: &dyn Fn(f64) -> bool| {
+        rss.iter()
+            .filter(|(t, _)| keep(*t))
+            .map(|&(_, r)| r)
+            .max()
+            .unwrap_or(0)
+    };
+    let first = max_in(&|t| t < half);
+    let second = max_in(&|t| t >= half);
+    let growth = mib(second.saturating_sub(first));
+    let ok = valid_failed == 0 && unexpected == 0 && growth <= args.max_rss_growth_mib;
+    serde_json::json!({
+        "duration_s": wall,
+        "grpc_clients": args.grpc_clients,
+        "shm_clients": args.shm_clients,
+        "invalid_percent": args.invalid_percent,
+        "rule": args.rule,
+        "requests": total,
+        "requests_per_s": total as f64 / wall,
+        "transports": transports,
+        "kinds": kinds,
+        "errors_by_code": errors_by_code,
+        "valid_failed": valid_failed,
+        "unexpected_status": unexpected,
+        "rss_mib": {
+            "before_load": mib(rss_before),
+            "first_half_max": mib(first),
+            "second_half_max": mib(second),
+            "second_half_growth": growth,
+            "end": mib(rss_end),
+            "peak": mib(hwm),
+        },
+        "ok": ok,
+    })
+}
+
+fn print_tables(r: &serde_json::Value) {
+    println!(
+        "{} requests in {:.1} s ({:.0}/s), {} gRPC + {} shm clients, {}% invalid, rule {}",
+        r["requests"],
+        r["duration_s"].as_f64().unwrap_or(0.0),
+        r["requests_per_s"].as_f64().unwrap_or(0.0),
+        r["grpc_clients"],
+        r["shm_clients"],
+        r["invalid_percent"],
+        r["rule"].as_str().unwrap_or("")
+    );
+    println!("transport  requests  valid  failed  p50_us  p99_us  max_us  invalid  inv_p50_us");
+    if let Some(t) = r["transports"].as_object() {
+        for (name, v) in t {
+            let l = &v["valid_latency"];
+            println!(
+                "{name:<9}  {:>8}  {:>5}  {:>6}  {:>6}  {:>6}  {:>6}  {:>7}  {:>10}",
+                v["requests"],
+                v["valid"],
+                v["valid_failed"],
+                l["p50_us"],
+                l["p99_us"],
+                l["max_us"],
+                v["invalid"],
+                v["invalid_latency"]["p50_us"]
+            );
+        }
+    }
+    println!("kind                     expected          count  as_expected  other");
+    if let Some(k) = r["kinds"].as_object() {
+        for (name, v) in k {
+            println!(
+                "{name:<23}  {:<16}  {:>5}  {:>11}  {}",
+                v["expected"].as_str().unwrap_or(""),
+                v["count"],
+                v["as_expected"],
+                v["other"]
+            );
+        }
+    }
+    let m = &r["rss_mib"];
+    println!(
+        "RSS MiB: before {:.1}, first-half max {:.1}, second-half max {:.1}, end {:.1}, peak {:.1}",
+        m["before_load"].as_f64().unwrap_or(0.0),
+        m["first_half_max"].as_f64().unwrap_or(0.0),
+        m["second_half_max"].as_f64().unwrap_or(0.0),
+        m["end"].as_f64().unwrap_or(0.0),
+        m["peak"].as_f64().unwrap_or(0.0)
+    );
+}
