@@ -66,6 +66,7 @@ fn with_token(text: &str) -> ClientSecurity {
     ClientSecurity::new(Some(token(text)), None)
 }
 
+/// The health of RewardService, as the Kubernetes probes ask for it (no token).
 async fn health(address: &str) -> i32 {
     use tonic_health::pb::HealthCheckRequest;
     use tonic_health::pb::health_client::HealthClient;
@@ -76,7 +77,7 @@ async fn health(address: &str) -> i32 {
         .unwrap();
     HealthClient::new(channel)
         .check(HealthCheckRequest {
-            service: String::new(),
+            service: "foundobj.v1.RewardService".into(),
         })
         .await
         .unwrap()
@@ -123,6 +124,34 @@ async fn the_token_is_required_and_checked_and_health_needs_none() {
     // Probes carry no token.
     use tonic_health::pb::health_check_response::ServingStatus;
     assert_eq!(health(&address).await, ServingStatus::Serving as i32);
+
+    // Reflection needs the token too.
+    let reflect = |security: ClientSecurity| {
+        let address = address.clone();
+        async move {
+            use tonic_reflection::pb::v1::ServerReflectionRequest;
+            use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+            use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+            let channel = security
+                .endpoint(&address)
+                .unwrap()
+                .connect()
+                .await
+                .unwrap();
+            let request = ServerReflectionRequest {
+                host: String::new(),
+                message_request: Some(MessageRequest::ListServices(String::new())),
+            };
+            let mut stream = ServerReflectionClient::new(security.wrap(channel))
+                .server_reflection_info(tokio_stream::iter(vec![request]))
+                .await?
+                .into_inner();
+            stream.message().await.map(|m| m.is_some())
+        }
+    };
+    let e = reflect(ClientSecurity::default()).await.unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+    assert!(reflect(with_token(TOKEN)).await.unwrap());
     server.shutdown().await.unwrap();
 }
 

@@ -34,7 +34,12 @@ pub enum LearnerLink {
 
 fn status(s: tonic::Status) -> ActorError {
     match s.code() {
-        tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled => {
+        // Retried with backoff: the learner is away, or refused over a rate or concurrency
+        // limit (--max-requests-per-s, --max-concurrent-per-connection).
+        tonic::Code::Unavailable
+        | tonic::Code::Unknown
+        | tonic::Code::Cancelled
+        | tonic::Code::ResourceExhausted => {
             ActorError::Unavailable(format!("learner: {}", s.message()))
         }
         tonic::Code::NotFound => ActorError::NotFound(s.message().to_string()),
