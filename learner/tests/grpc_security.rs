@@ -162,6 +162,40 @@ async fn token_health_concurrency_and_size_limits() {
     served.task.await.unwrap().unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_round_trip_through_the_actor_link() {
+    use foundobj_actor::worker::link::LearnerLink;
+    use foundobj_security::testing::TestCertificates;
+    let certs = TestCertificates::new();
+    let served = start(GrpcOptions {
+        security: ServerSecurity::new(token(TOKEN), Some(certs.identity()), 0.0, 0),
+        ..GrpcOptions::default()
+    })
+    .await;
+    let address = served.address.replace("http://", "https://");
+    let security = ClientSecurity::new(token(TOKEN), Some(certs.client(None)));
+    let mut link = LearnerLink::connect(&address, Duration::from_secs(5), &security)
+        .await
+        .unwrap();
+    assert_eq!(link.join(join()).await.unwrap().run_id, "security");
+    // The actor's error for a wrong token names the problem.
+    let wrong = ClientSecurity::new(token("learner-token-XXXXXXXXXX"), Some(certs.client(None)));
+    let mut link = LearnerLink::connect(&address, Duration::from_secs(5), &wrong)
+        .await
+        .unwrap();
+    let e = link.join(join()).await.unwrap_err().to_string();
+    assert!(e.contains("invalid token"), "{e}");
+    // Plain HTTP/2 does not get an answer from a TLS learner.
+    let plain = ClientSecurity::new(token(TOKEN), None);
+    if let Ok(mut link) =
+        LearnerLink::connect(&served.address, Duration::from_secs(5), &plain).await
+    {
+        assert!(link.join(join()).await.is_err());
+    }
+    served.stop.send(true).unwrap();
+    served.task.await.unwrap().unwrap();
+}
+
 #[test]
 fn a_non_loopback_bind_without_a_token_is_refused_before_anything_loads() {
     let options = ServeOptions {

@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
-use foundobj_security::client::ClientTls;
-use foundobj_security::{ClientSecurity, ServerSecurity, TlsIdentity, Token};
+use foundobj_security::testing::TestCertificates;
+use foundobj_security::{ClientSecurity, ServerSecurity, Token};
 use reward_server::Error;
 use reward_server::batching::BatchConfig;
 use reward_server::client::RewardClient;
@@ -178,46 +178,19 @@ async fn a_non_loopback_bind_without_a_token_is_refused_at_start() {
     server.shutdown().await.unwrap();
 }
 
-/// A CA and a server certificate for `localhost` and 127.0.0.1 signed by it (PEM):
-/// (CA certificate, server certificate, server key).
-fn certificates() -> (String, String, String) {
-    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair, KeyUsagePurpose};
-    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
-    ca.distinguished_name
-        .push(rcgen::DnType::CommonName, "foundobj test CA");
-    let ca_key = KeyPair::generate().unwrap();
-    let ca_cert = ca.self_signed(&ca_key).unwrap();
-    let issuer = Issuer::new(ca, ca_key);
-    let leaf =
-        CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()]).unwrap();
-    let leaf_key = KeyPair::generate().unwrap();
-    let leaf_cert = leaf.signed_by(&leaf_key, &issuer).unwrap();
-    (ca_cert.pem(), leaf_cert.pem(), leaf_key.serialize_pem())
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_round_trip_with_a_certificate_made_here() {
-    let (ca, cert, key) = certificates();
-    let security = ServerSecurity::new(
-        Some(token(TOKEN)),
-        Some(TlsIdentity::from_pem(cert, key)),
-        0.0,
-        0,
-    );
+    let certs = TestCertificates::new();
+    let security = ServerSecurity::new(Some(token(TOKEN)), Some(certs.identity()), 0.0, 0);
     let server = start("127.0.0.1:0", security, None).await.unwrap();
     let port = server.grpc_addrs()[0].port();
 
     // By IP (the certificate names 127.0.0.1) and by name.
     for (address, domain) in [
         (format!("https://127.0.0.1:{port}"), None),
-        (format!("127.0.0.1:{port}"), Some("localhost".to_string())),
+        (format!("127.0.0.1:{port}"), Some("localhost")),
     ] {
-        let client = ClientSecurity::new(
-            Some(token(TOKEN)),
-            Some(ClientTls::from_pem(ca.clone(), domain)),
-        );
+        let client = ClientSecurity::new(Some(token(TOKEN)), Some(certs.client(domain)));
         let mut c = connect(&address, &client).await;
         let info = c
             .load_scene(pb::LoadSceneRequest {
@@ -239,16 +212,15 @@ async fn tls_round_trip_with_a_certificate_made_here() {
             .unwrap();
         assert_eq!(scored.len(), 1);
         // The token still counts under TLS.
-        let tls_only = ClientSecurity::new(None, Some(ClientTls::from_pem(ca.clone(), None)));
+        let tls_only = ClientSecurity::new(None, Some(certs.client(None)));
         let mut anonymous = connect(&format!("https://127.0.0.1:{port}"), &tls_only).await;
         unauthenticated(anonymous.list_scenes().await.unwrap_err(), "authorization");
     }
 
     // A client that trusts another CA does not get through the handshake.
-    let (other_ca, _, _) = certificates();
     let stranger = ClientSecurity::new(
         Some(token(TOKEN)),
-        Some(ClientTls::from_pem(other_ca, None)),
+        Some(TestCertificates::new().client(None)),
     );
     let e = RewardClient::connect(
         &format!("https://127.0.0.1:{port}"),

@@ -10,6 +10,7 @@
 //! * [`client`]: [`client::ClientSecurity`]: endpoints (`http://`, `https://` with a CA) and
 //!   the interceptor that sends the token.
 //! * [`args`]: the command-line flags both sides share.
+//! * `testing` (feature `test-support`): a CA and a server certificate made at run time.
 //!
 //! Health checks (`grpc.health.v1`) are served without the guard so that Kubernetes probes
 //! need no token; everything else (the services and reflection) goes through it. The
@@ -22,6 +23,8 @@ pub mod error;
 pub mod guard;
 pub mod rate;
 pub mod server;
+#[cfg(feature = "test-support")]
+pub mod testing;
 pub mod token;
 
 pub use args::{ClientSecurityArgs, ServerSecurityArgs};
