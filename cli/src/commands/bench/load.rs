@@ -1,6 +1,6 @@
 //! `foundobj bench load`: the load test of the reward server. It starts a real server in this
 //! process (gRPC on 127.0.0.1:0 with a shared token, and shared memory), then for a fixed time
-//! drives it with concurrent clients over both transports sending a mix of valid requests and
+//! (and at most a given number of requests) drives it with concurrent clients over both transports sending a mix of valid requests and
 //! invalid ones of known kinds, and reports latency percentiles, the status codes by kind, and
 //! the resident memory over the run. It fails when a valid request failed, an invalid one got
 //! another status than its kind's, or memory grew in the second half of the run.
@@ -38,6 +38,10 @@ pub struct LoadArgs {
     /// Seconds of load.
     #[arg(long, default_value_t = 60.0)]
     duration_s: f64,
+    /// Stop after about this many requests in all (spread over the clients; 0: only
+    /// --duration-s bounds the run).
+    #[arg(long, default_value_t = 0)]
+    max_requests: usize,
     /// Concurrent gRPC clients, one connection each.
     #[arg(long, default_value_t = 64)]
     grpc_clients: usize,
@@ -138,6 +142,7 @@ struct Workload {
     invalid: f64,
     oversized_len: usize,
     end: Instant,
+    per_client: usize,
 }
 
 fn candidate(scene: &str, superpoints: Vec<u32>) -> pb::Candidate {
@@ -220,7 +225,7 @@ async fn client(
 ) -> Vec<Sample> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut samples = Vec::new();
-    while Instant::now() < work.end {
+    while Instant::now() < work.end && samples.len() < work.per_client {
         let kind = work.pick(&mut rng, bad.is_some());
         let call = work.call(kind, &mut rng);
         let client = match (kind, bad.as_mut()) {
@@ -384,14 +389,19 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             invalid: args.invalid_percent / 100.0,
             oversized_len: args.max_message_bytes + 1024,
             end: start + duration,
+            per_client: match args.max_requests {
+                0 => usize::MAX,
+                n => n.div_ceil(args.grpc_clients + args.shm_clients),
+            },
         });
         // Resident memory four times a second.
         let rss_samples: Arc<Mutex<Vec<(f64, u64)>>> = Arc::default();
+        let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let sampler = {
             let rss_samples = rss_samples.clone();
-            let end = work.end;
+            let done = done.clone();
             tokio::spawn(async move {
-                while Instant::now() < end {
+                while !done.load(std::sync::atomic::Ordering::Acquire) {
                     let (rss, _) = memory_kib();
                     rss_samples
                         .lock()
@@ -416,6 +426,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             by_transport.entry(transport).or_default().extend(samples);
         }
         let wall = start.elapsed().as_secs_f64();
+        done.store(true, std::sync::atomic::Ordering::Release);
         sampler.await?;
         let (rss_end, hwm) = memory_kib();
         server.shutdown().await?;
@@ -515,7 +526,7 @@ fn summarise(
             )
         })
         .collect();
-    let half = args.duration_s / 2.0;
+    let half = wall / 2.0;
     let max_in = |keep: &dyn Fn(f64) -> bool| {
         rss.iter()
             .filter(|(t, _)| keep(*t))
