@@ -34,12 +34,17 @@ pub enum LearnerLink {
 
 fn status(s: tonic::Status) -> ActorError {
     match s.code() {
-        // Worth another try: the learner is away, restarting, or the network dropped a call.
+        // Retried with backoff: the learner is away or restarting, the network dropped a
+        // call, or the learner refused it over a rate or concurrency limit
+        // (--max-requests-per-s, --max-concurrent-per-connection).
         tonic::Code::Unavailable
         | tonic::Code::Unknown
         | tonic::Code::Cancelled
         | tonic::Code::DeadlineExceeded
-        | tonic::Code::Aborted => ActorError::Unavailable(format!("learner: {}", s.message())),
+        | tonic::Code::Aborted
+        | tonic::Code::ResourceExhausted => {
+            ActorError::Unavailable(format!("learner: {}", s.message()))
+        }
         tonic::Code::NotFound => ActorError::NotFound(s.message().to_string()),
         _ => ActorError::Invalid(format!("learner: {}", s.message())),
     }

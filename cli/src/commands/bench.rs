@@ -1,5 +1,8 @@
 //! `foundobj bench`: whole-system figures. `bench reward` measures the round trip to a
-//! running reward server over one transport.
+//! running reward server over one transport; `bench load` ([`load`]) is the reward server's
+//! load test.
+
+mod load;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -21,6 +24,9 @@ pub enum Command {
     /// Rollout throughput of the distributed run for 1, 2, 4 actors and 1–2 reward servers
     /// (`--netns`: across network-namespace hosts).
     Rollout(super::bench_rollout::RolloutArgs),
+    /// Load test of a reward server started here: concurrent gRPC and shared-memory clients
+    /// with valid and invalid requests; latency, status codes by kind, resident memory.
+    Load(load::LoadArgs),
 }
 
 /// Which transport to measure.
@@ -106,6 +112,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Reward(args) => reward(args),
         Command::Rollout(args) => super::bench_rollout::run(args),
+        Command::Load(args) => load::run(args),
     }
 }
 
