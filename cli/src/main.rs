@@ -52,6 +52,7 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     foundobj::process::init_tracing();
+    let _failpoints = foundobj::process::failpoints();
     match Cli::parse().command {
         Command::Synth(command) => commands::synth::run(command),
         Command::Prepare(args) => commands::prepare::run(*args),

@@ -15,6 +15,14 @@ pub fn init_tracing() {
         .init();
 }
 
+/// Arms the fail points named by the `FAILPOINTS` environment variable (none when it is
+/// unset; the crash-safety tests set it, e.g. `checkpoint-weights-written=1*off->return`
+/// aborts the process inside the second checkpoint write). Keep the guard for the process's
+/// lifetime.
+pub fn failpoints() -> fail::FailScenario<'static> {
+    fail::FailScenario::setup()
+}
+
 /// A flag set by the first SIGINT or SIGTERM; the second one exits with status 130.
 pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));

@@ -49,6 +49,8 @@ impl Checkpoints {
             .and_then(|f| f.sync_all())
             .map_err(|e| LearnerError::io(&tmp, e))?;
         std::fs::rename(&tmp, &path).map_err(|e| LearnerError::io(&path, e))?;
+        // Crash-safety tests kill the process here: new weights, old state.json.
+        fail::fail_point!("checkpoint-weights-written", |_| std::process::abort());
         state.weights = name.clone();
         let text = serde_json::to_string_pretty(&state)
             .map_err(|e| LearnerError::Format(format!("cannot encode checkpoint state: {e}")))?;

@@ -186,6 +186,16 @@ impl<'a> Learner<'a> {
         let backbone = Backbone::new(&(vars.root() / "backbone"), config.backbone);
         let policy = PolicyNet::new(&(vars.root() / "policy"), config.policy);
         let checkpoints = Checkpoints::new(&run.checkpoints())?;
+        // A run killed before its first checkpoint resumes from the start (its config and any
+        // committed pseudo labels are kept).
+        let resume = resume
+            && {
+                let committed = checkpoints.state()?.is_some();
+                if !committed {
+                    tracing::warn!(run = %run.root.display(), "no checkpoint yet: resuming from the start");
+                }
+                committed
+            };
         let (iteration, elapsed_s) = if resume {
             let state = checkpoints.load(&mut vars)?;
             if let (Some(b), Some(snapshot)) = (banks, &state.banks) {

@@ -295,6 +295,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .and_then(|_| file.sync_all())
         .map_err(|e| LearnerError::io(&tmp, e))?;
     drop(file);
+    // Crash-safety tests kill the process here: the new bytes written, not yet in place.
+    fail::fail_point!("atomic-write-before-rename", |_| std::process::abort());
     std::fs::rename(&tmp, path).map_err(|e| LearnerError::io(path, e))?;
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();

@@ -41,6 +41,7 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     process::init_tracing();
+    let _failpoints = process::failpoints();
     let args = Args::parse();
     let stop = process::stop_on_signals()?;
     let security = args.security.load()?;

@@ -83,6 +83,7 @@ fn read_config(path: &std::path::Path) -> anyhow::Result<(Option<PathBuf>, Train
 
 fn main() -> anyhow::Result<()> {
     process::init_tracing();
+    let _failpoints = process::failpoints();
     let args = Args::parse();
     let stop = process::stop_on_signals()?;
     let security = args.security.load()?;
