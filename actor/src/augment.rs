@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// Ranges of the augmentation; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AugmentConfig {
     /// Whether to augment at all (false: identity, then the min-shift).
     pub enabled: bool,

@@ -19,7 +19,7 @@ use crate::{ActorError, Result};
 
 /// How scenes are prepared; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PrepareConfig {
     /// Voxel edge, metres (0.02).
     pub voxel: f32,

@@ -19,7 +19,7 @@ use crate::{ActorError, Result};
 
 /// Rollout parameters; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RolloutConfig {
     /// Trajectories per batch of scenes (50).
     pub trajectories: usize,

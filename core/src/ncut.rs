@@ -27,7 +27,7 @@ use crate::{Error, Result};
 
 /// NCut parameters; defaults are the reference constants (REFERENCE §5, §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct NcutConfig {
     /// Binarisation threshold of the normalised affinity (0.8).
     pub tau: f64,

@@ -8,7 +8,7 @@ use tch::{Kind, Tensor};
 
 /// Settings of the auxiliary loss.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AuxConfig {
     /// Weight of the loss in the total (0 = off, the default).
     pub weight: f64,

@@ -7,7 +7,7 @@ use tch::{Kind, Tensor};
 
 /// PPO hyper-parameters; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
     /// Discount γ (0.9).
     pub gamma: f32,

@@ -28,7 +28,7 @@ use crate::error::{LearnerError, Result};
 
 /// Rules of the store; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PseudoConfig {
     /// Semantic masks kept per scene (20).
     pub top_k: usize,

@@ -31,7 +31,7 @@ use crate::pseudo::{PseudoConfig, PseudoStore};
 /// Everything a training run is configured with; defaults are the reference's where it has
 /// one. Serialised as the run's `config.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Seed of every random draw (0).
     pub seed: u64,

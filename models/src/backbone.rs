@@ -26,7 +26,7 @@ pub const INPUT_CHANNELS: i64 = 12;
 
 /// Sizes of the backbone.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BackboneConfig {
     /// Output width per superpoint (128, the policy's token width).
     pub dim: i64,

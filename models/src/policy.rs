@@ -19,7 +19,7 @@ use crate::attention::{AttentionLayer, FeedForwardLayer, linear, value_token_mas
 
 /// Sizes of the policy network; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PolicyConfig {
     /// Token width d (128).
     pub dim: i64,

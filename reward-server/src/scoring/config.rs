@@ -77,7 +77,7 @@ impl std::str::FromStr for RewardRule {
 /// The eligibility gates shared by both rewards (REFERENCE §3.1), measured on the voxel grid
 /// of the candidate's possible superpoints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct EligibilityConfig {
     /// Voxel edge, metres (0.02, the training grid).
     pub voxel: f32,
@@ -117,7 +117,7 @@ impl Default for EligibilityConfig {
 
 /// Everything the scoring core needs to know. [`Default`] gives the reference behaviour.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ScoringConfig {
     /// How the rewards combine (OR).
     pub rule: RewardRule,
