@@ -3,7 +3,7 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 CARGO_ENV := . scripts/env.sh &&
 DEMO_RUN ?= runs/demo
-DEMO_ITERATIONS ?= 30
+DEMO_ITERATIONS ?= 20
 
 .PHONY: setup build demo test lint bench fmt
 
