@@ -1,6 +1,6 @@
 //! NumPy `.npy` arrays (through `npyz`), widened to the types the importers need.
 
-use std::io::BufReader;
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 use npyz::{DType, NpyFile, Order, TypeChar};
@@ -16,12 +16,11 @@ pub struct NpyArray<T> {
     pub data: Vec<T>,
 }
 
-/// An opened `.npy` file with its element type code, element size and shape.
-type OpenNpy = (NpyFile<BufReader<std::fs::File>>, TypeChar, u64, Vec<usize>);
+/// An opened `.npy` stream with its element type code, element size and shape.
+type OpenNpy<R> = (NpyFile<R>, TypeChar, u64, Vec<usize>);
 
-fn open(path: &Path) -> Result<OpenNpy> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let npy = NpyFile::new(BufReader::new(file))
+fn open<R: Read>(reader: R, path: &Path) -> Result<OpenNpy<R>> {
+    let npy = NpyFile::new(reader)
         .map_err(|e| Error::format(path, format!("not a readable .npy file: {e}")))?;
     if npy.order() == Order::Fortran && npy.shape().len() > 1 {
         return Err(Error::format(
@@ -42,13 +41,23 @@ fn open(path: &Path) -> Result<OpenNpy> {
     Ok((npy, tc, size, shape))
 }
 
+fn open_file(path: &Path) -> Result<BufReader<std::fs::File>> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    Ok(BufReader::new(file))
+}
+
 fn read_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
     move |e| Error::format(path, format!("array data: {e}"))
 }
 
 /// Reads a floating-point (f4, f8) or integer array as `f32`.
 pub fn read_f32(path: &Path) -> Result<NpyArray<f32>> {
-    let (npy, tc, size, shape) = open(path)?;
+    read_f32_from(open_file(path)?, path)
+}
+
+/// [`read_f32`] on a stream holding an `.npy` file; `path` names it in errors.
+pub fn read_f32_from(reader: impl Read, path: &Path) -> Result<NpyArray<f32>> {
+    let (npy, tc, size, shape) = open(reader, path)?;
     let err = read_err(path);
     let data: Vec<f32> = match (tc, size) {
         (TypeChar::Float, 4) => npy.into_vec::<f32>().map_err(err)?,
@@ -58,12 +67,10 @@ pub fn read_f32(path: &Path) -> Result<NpyArray<f32>> {
             .into_iter()
             .map(|v| v as f32)
             .collect(),
-        (TypeChar::Int | TypeChar::Uint, _) => {
-            return read_i64(path).map(|a| NpyArray {
-                shape: a.shape,
-                data: a.data.into_iter().map(|v| v as f32).collect(),
-            });
-        }
+        (TypeChar::Int | TypeChar::Uint, _) => integers(npy, tc, size, path)?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
         _ => {
             return Err(Error::format(
                 path,
@@ -76,7 +83,18 @@ pub fn read_f32(path: &Path) -> Result<NpyArray<f32>> {
 
 /// Reads an integer or boolean array as `i64`.
 pub fn read_i64(path: &Path) -> Result<NpyArray<i64>> {
-    let (npy, tc, size, shape) = open(path)?;
+    read_i64_from(open_file(path)?, path)
+}
+
+/// [`read_i64`] on a stream holding an `.npy` file; `path` names it in errors.
+pub fn read_i64_from(reader: impl Read, path: &Path) -> Result<NpyArray<i64>> {
+    let (npy, tc, size, shape) = open(reader, path)?;
+    let data = integers(npy, tc, size, path)?;
+    Ok(NpyArray { shape, data })
+}
+
+/// The elements of an integer or boolean array, widened to `i64`.
+fn integers<R: Read>(npy: NpyFile<R>, tc: TypeChar, size: u64, path: &Path) -> Result<Vec<i64>> {
     let err = read_err(path);
     let data: Vec<i64> = match (tc, size) {
         (TypeChar::Int, 1) => npy
@@ -137,7 +155,7 @@ pub fn read_i64(path: &Path) -> Result<NpyArray<i64>> {
             ));
         }
     };
-    Ok(NpyArray { shape, data })
+    Ok(data)
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use foundobj_core::dataset::Dataset;
 use foundobj_core::gt::read_gt;
-use foundobj_core::import::foundobj::{list_scenes, read_neighbour_binary};
+use foundobj_core::import::foundobj::{list_scenes, parse_neighbour_binary, read_neighbour_binary};
 use foundobj_core::import::scannet::{ScanSuperpoints, import_scan, read_label_map};
 use foundobj_core::import::synthetic::{SynthDatasetParams, write_synthetic_dataset};
 use foundobj_core::import::{foundobj, open_or_create, plain};
@@ -204,6 +204,20 @@ fn neighbour_binary_errors_name_the_problem() {
     write_neighbour_binary(&p, &[(0, vec![5])], 2, &[]);
     let err = read_neighbour_binary(&p).unwrap_err().to_string();
     assert!(err.contains("beyond M = 2"), "{err}");
+}
+
+/// Found by the `importers` fuzz target: a count of 2³² − 1 lists in a 6-byte file made the
+/// reader reserve 128 GiB up front (an abort) instead of reporting the truncation.
+#[test]
+fn neighbour_binary_with_a_huge_count_is_refused_without_reserving_it() {
+    let bytes = [0xff, 0xff, 0xff, 0xff, 0x04, 0x02];
+    let err = parse_neighbour_binary(&bytes, Path::new("0000_00.npz"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("0000_00.npz") && err.contains("truncated"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -79,6 +79,11 @@ pub fn list_scenes(root: &Path) -> Result<Vec<LayoutScene>> {
 /// `M × M` distance adjacency (section 2), both indexed by raw superpoint id.
 pub fn read_neighbour_binary(path: &Path) -> Result<SuperpointGraphs> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse_neighbour_binary(&bytes, path)
+}
+
+/// [`read_neighbour_binary`] on the bytes of a file; `path` names it in errors.
+pub fn parse_neighbour_binary(bytes: &[u8], path: &Path) -> Result<SuperpointGraphs> {
     let mut at = 0usize;
     let mut next = |what: &str| -> Result<u32> {
         let chunk = bytes.get(at..at + 4).ok_or_else(|| {
@@ -88,7 +93,9 @@ pub fn read_neighbour_binary(path: &Path) -> Result<SuperpointGraphs> {
         Ok(u32::from_le_bytes(chunk.try_into().expect("4 bytes")))
     };
     let count = next("the superpoint count")? as usize;
-    let mut lists: Vec<(u32, Vec<u32>)> = Vec::with_capacity(count);
+    // Each list takes at least 8 bytes: never reserve more than the file can hold (the count
+    // is the file's word, up to 2³² − 1).
+    let mut lists: Vec<(u32, Vec<u32>)> = Vec::with_capacity(count.min(bytes.len() / 8));
     for i in 0..count {
         let sp = next("a superpoint id")?;
         let n = next("a neighbour count")? as usize;
@@ -156,38 +163,7 @@ fn feature_file(root: &Path, name: &str) -> Option<PathBuf> {
 pub fn read_feature_matrix(path: &Path) -> Result<Features> {
     if path.extension().is_some_and(|x| x == "safetensors") {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let st = safetensors::SafeTensors::deserialize(&bytes)
-            .map_err(|e| Error::format(path, format!("not a safetensors file: {e}")))?;
-        let names = st.names();
-        let [name] = names.as_slice() else {
-            return Err(Error::format(
-                path,
-                format!("expected exactly one tensor, found {}", names.len()),
-            ));
-        };
-        let t = st
-            .tensor(name)
-            .map_err(|e| Error::format(path, e.to_string()))?;
-        let [rows, dim] = *t.shape() else {
-            return Err(Error::array(
-                path,
-                name,
-                format!("shape {:?}, expected [M, C]", t.shape()),
-            ));
-        };
-        if t.dtype() != safetensors::Dtype::F32 {
-            return Err(Error::array(
-                path,
-                name,
-                format!("dtype {:?}, expected F32", t.dtype()),
-            ));
-        }
-        let data = t
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect();
-        return Features::new(rows, dim, data);
+        return parse_feature_safetensors(&bytes, path);
     }
     let a = read_f32(path)?;
     let [rows, dim] = *a.shape.as_slice() else {
@@ -198,6 +174,43 @@ pub fn read_feature_matrix(path: &Path) -> Result<Features> {
         ));
     };
     Features::new(rows, dim, a.data)
+}
+
+/// The `[M, C]` feature matrix of a `.safetensors` file's only tensor, from the file's bytes;
+/// `path` names it in errors.
+pub fn parse_feature_safetensors(bytes: &[u8], path: &Path) -> Result<Features> {
+    let st = safetensors::SafeTensors::deserialize(bytes)
+        .map_err(|e| Error::format(path, format!("not a safetensors file: {e}")))?;
+    let names = st.names();
+    let [name] = names.as_slice() else {
+        return Err(Error::format(
+            path,
+            format!("expected exactly one tensor, found {}", names.len()),
+        ));
+    };
+    let t = st
+        .tensor(name)
+        .map_err(|e| Error::format(path, e.to_string()))?;
+    let [rows, dim] = *t.shape() else {
+        return Err(Error::array(
+            path,
+            name,
+            format!("shape {:?}, expected [M, C]", t.shape()),
+        ));
+    };
+    if t.dtype() != safetensors::Dtype::F32 {
+        return Err(Error::array(
+            path,
+            name,
+            format!("dtype {:?}, expected F32", t.dtype()),
+        ));
+    }
+    let data = t
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    Features::new(rows, dim, data)
 }
 
 /// Imports one scene of the layout into `dataset`; returns whether it has features.

@@ -71,6 +71,11 @@ impl ScanFiles {
 /// Reads `axisAlignment = m00 … m33` (row-major 4×4) from a scan's metadata file.
 pub fn read_axis_alignment(path: &Path) -> Result<Option<[[f64; 4]; 4]>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse_axis_alignment(&text, path)
+}
+
+/// [`read_axis_alignment`] on the text of a metadata file; `path` names it in errors.
+pub fn parse_axis_alignment(text: &str, path: &Path) -> Result<Option<[[f64; 4]; 4]>> {
     let Some(line) = text
         .lines()
         .find(|l| l.trim_start().starts_with("axisAlignment"))
@@ -109,6 +114,11 @@ fn apply_alignment(points: &mut [[f32; 3]], m: &[[f64; 4]; 4]) {
 /// `raw_category → nyu40id` from ScanNet's `scannetv2-labels.combined.tsv`.
 pub fn read_label_map(path: &Path) -> Result<HashMap<String, u32>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse_label_map(&text, path)
+}
+
+/// [`read_label_map`] on the text of a label table; `path` names it in errors.
+pub fn parse_label_map(text: &str, path: &Path) -> Result<HashMap<String, u32>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split('\t').collect();
     let col = |name: &str| {
@@ -163,7 +173,17 @@ pub fn scan_gt(
     labels: &HashMap<String, u32>,
 ) -> Result<Vec<u32>> {
     let text = std::fs::read_to_string(aggregation).map_err(|e| Error::io(aggregation, e))?;
-    let agg: Aggregation = serde_json::from_str(&text)
+    parse_scan_gt(&text, aggregation, seg_indices, labels)
+}
+
+/// [`scan_gt`] on the text of an aggregation file; `aggregation` names it in errors.
+pub fn parse_scan_gt(
+    text: &str,
+    aggregation: &Path,
+    seg_indices: &[u32],
+    labels: &HashMap<String, u32>,
+) -> Result<Vec<u32>> {
+    let agg: Aggregation = serde_json::from_str(text)
         .map_err(|e| Error::format(aggregation, format!("aggregation JSON: {e}")))?;
     let mut group_of_segment: HashMap<u32, (u32, u32)> = HashMap::new();
     for g in &agg.seg_groups {

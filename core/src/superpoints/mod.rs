@@ -17,7 +17,7 @@ mod segs_json;
 mod stdsort;
 mod voxel;
 
-pub use segs_json::{read_segs_json, write_segs_json};
+pub use segs_json::{parse_segs_json, read_segs_json, write_segs_json};
 pub use voxel::voxel_collapse;
 
 use felzenszwalb::{Edge, edge_weight, segment_graph};

@@ -57,7 +57,12 @@ pub fn write_segs_json(
 /// `segIndices`, or an entry that is not an integer in `0..=u32::MAX` (with its position).
 pub fn read_segs_json(path: &Path) -> Result<Vec<u32>> {
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let doc: serde_json::Value = serde_json::from_slice(&text)
+    parse_segs_json(&text, path)
+}
+
+/// [`read_segs_json`] on the bytes of a file; `path` names it in errors.
+pub fn parse_segs_json(text: &[u8], path: &Path) -> Result<Vec<u32>> {
+    let doc: serde_json::Value = serde_json::from_slice(text)
         .map_err(|e| Error::format(path, format!("not valid JSON: {e}")))?;
     let obj = doc
         .as_object()
