@@ -230,6 +230,14 @@ pub fn scene_from_data(
         )));
     }
     let k = superpoint.iter().max().map_or(0, |&m| m as usize + 1);
+    // Ids must be 0..K with every one used, so K ≤ N. Checked before anything is sized by K:
+    // one id near u32::MAX would otherwise make the server allocate gigabytes.
+    if k > n {
+        return Err(Error::invalid(format!(
+            "inline scene {id:?}: superpoint id {} with {n} points (ids must be 0..K, every one used, so K ≤ {n})",
+            k - 1
+        )));
+    }
     let dim = data.feature_dim as usize;
     let sp_feature = if dim == 0 {
         if !data.features.is_empty() {
@@ -293,4 +301,39 @@ pub fn scene_from_data(
     };
     scene.validate(std::path::Path::new(id))?;
     Ok(scene)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_point(superpoint: u32) -> pb::SceneData {
+        pb::SceneData {
+            xyz: f32_bytes([0.0, 0.0, 0.0]).into(),
+            superpoint: u32_bytes([superpoint]).into(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_single_point_scene_is_accepted() {
+        let scene = scene_from_data("s", &one_point(0), None).unwrap();
+        assert_eq!(scene.num_superpoints(), 1);
+    }
+
+    /// Found by the `reward_request` fuzz target: a 4-point upload with superpoint id 2²⁸ + 1
+    /// made the server size the scene's superpoint graphs by that id (6 GiB) before any check
+    /// refused it.
+    #[test]
+    fn an_upload_with_a_huge_superpoint_id_is_refused_before_allocating() {
+        for id in [1, 1 << 28, u32::MAX] {
+            let err = scene_from_data("s", &one_point(id), None).unwrap_err();
+            assert!(matches!(err, Error::InvalidArgument(_)), "{err}");
+            assert!(
+                err.to_string()
+                    .contains(&format!("superpoint id {id} with 1 points")),
+                "{err}"
+            );
+        }
+    }
 }
