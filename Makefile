@@ -21,7 +21,7 @@ demo: setup
 	target/release/foundobj inspect $(DEMO_DIR)
 
 ## The whole test suite (unit, integration, fixtures, CLI).
-test: setup validate-deploy
+test: setup validate-deploy fuzz-smoke
 	$(CARGO_ENV) cargo test --workspace --no-fail-fast
 
 ## The deploy/ manifests: yamllint, kustomize + strict schema validation, offline.
@@ -40,3 +40,9 @@ bench: setup
 
 fmt:
 	cargo fmt --all
+
+## Every fuzz target for a bounded short time (scripts/fuzz.sh: FUZZ_SECONDS per target, default
+## 20; installs cargo-fuzz once). Longer: make fuzz-smoke FUZZ_SECONDS=600.
+.PHONY: fuzz-smoke
+fuzz-smoke: setup
+	@scripts/fuzz.sh
