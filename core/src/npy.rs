@@ -1,6 +1,6 @@
 //! NumPy `.npy` arrays (through `npyz`), widened to the types the importers need.
 
-use std::io::{BufReader, Read};
+use std::io::{BufReader, Chain, Cursor, Read};
 use std::path::Path;
 
 use npyz::{DType, NpyFile, Order, TypeChar};
@@ -16,11 +16,68 @@ pub struct NpyArray<T> {
     pub data: Vec<T>,
 }
 
-/// An opened `.npy` stream with its element type code, element size and shape.
-type OpenNpy<R> = (NpyFile<R>, TypeChar, u64, Vec<usize>);
+/// An opened `.npy` stream (its checked header, then the rest) with its element type code,
+/// element size and shape.
+type OpenNpy<R> = (
+    NpyFile<Chain<Cursor<Vec<u8>>, R>>,
+    TypeChar,
+    u64,
+    Vec<usize>,
+);
 
-fn open<R: Read>(reader: R, path: &Path) -> Result<OpenNpy<R>> {
-    let npy = NpyFile::new(reader)
+/// Longest header accepted (numpy's own `max_header_size` default).
+const MAX_HEADER_BYTES: usize = 10_000;
+
+/// Reads the preamble and header of an `.npy` stream and checks that the header is one plain
+/// dictionary: at most one `{` and one `(`, no `[` (a structured dtype, refused anyway). npyz
+/// parses headers with a backtracking grammar whose time grows exponentially with bracket
+/// nesting (a 118-byte header took over 10 s). Returns the bytes read, for npyz to parse.
+fn checked_header<R: Read>(reader: &mut R, path: &Path) -> Result<Vec<u8>> {
+    let bad = |m: String| Error::format(path, format!("not a readable .npy file: {m}"));
+    let mut head = vec![0u8; 8];
+    reader
+        .read_exact(&mut head)
+        .map_err(|e| bad(format!("preamble: {e}")))?;
+    if &head[..6] != b"\x93NUMPY" {
+        return Err(bad("no \\x93NUMPY magic".into()));
+    }
+    let width = match head[6] {
+        1 => 2,
+        2 | 3 => 4,
+        v => return Err(bad(format!("format version {v} (1, 2 or 3 expected)"))),
+    };
+    let mut len = [0u8; 4];
+    reader
+        .read_exact(&mut len[..width])
+        .map_err(|e| bad(format!("preamble: {e}")))?;
+    head.extend_from_slice(&len[..width]);
+    let len = u32::from_le_bytes(len) as usize;
+    if len > MAX_HEADER_BYTES {
+        return Err(bad(format!(
+            "header of {len} bytes (at most {MAX_HEADER_BYTES})"
+        )));
+    }
+    let start = head.len();
+    head.resize(start + len, 0);
+    reader
+        .read_exact(&mut head[start..])
+        .map_err(|e| bad(format!("header: {e}")))?;
+    let count = |c: u8| head[start..].iter().filter(|&&b| b == c).count();
+    if count(b'[') > 0 {
+        return Err(bad("unsupported structured dtype".into()));
+    }
+    if count(b'{') > 1 || count(b'(') > 1 {
+        return Err(bad(
+            "header nests brackets; expected one {'descr', 'fortran_order', 'shape'} dictionary"
+                .into(),
+        ));
+    }
+    Ok(head)
+}
+
+fn open<R: Read>(mut reader: R, path: &Path) -> Result<OpenNpy<R>> {
+    let head = checked_header(&mut reader, path)?;
+    let npy = NpyFile::new(Cursor::new(head).chain(reader))
         .map_err(|e| Error::format(path, format!("not a readable .npy file: {e}")))?;
     if npy.order() == Order::Fortran && npy.shape().len() > 1 {
         return Err(Error::format(
@@ -193,5 +250,37 @@ mod tests {
         std::fs::write(&p, b"not numpy").unwrap();
         let err = read_f32(&p).unwrap_err().to_string();
         assert!(err.contains("a.npy") && err.contains("npy"), "{err}");
+    }
+
+    /// Found by the `importers` fuzz target: npyz took over 10 s on this 118-byte header of
+    /// nested brackets; it is now refused before npyz parses it.
+    #[test]
+    fn a_header_of_nested_brackets_is_refused_before_npyz_parses_it() {
+        let bytes = b"\x93NUMPY\x01\x00v\x00{{{{{{{{{{{{{{{{{'descr': '|u2', 'fortran_ordee': (2, 2, {'descr': '|u2', 'f&ortran_or01depe': (2, 2, {'descr': '|u2', 'fortrr':(False, 'ihape': (2, 2, !, }\x85o     \xdf\xdf\xe6 \x02\xff";
+        let err = read_i64_from(&bytes[..], Path::new("a.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("a.npy") && err.contains("nests brackets"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn oversized_and_structured_headers_are_refused() {
+        let mut long = b"\x93NUMPY\x02\x00".to_vec();
+        long.extend(u32::MAX.to_le_bytes());
+        let err = read_f32_from(&long[..], Path::new("a.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("header of 4294967295 bytes"), "{err}");
+        let header = b"{'descr': [('x', '<f4')], 'fortran_order': False, 'shape': (1,), }";
+        let mut structured = b"\x93NUMPY\x01\x00".to_vec();
+        structured.extend((header.len() as u16).to_le_bytes());
+        structured.extend(header);
+        let err = read_f32_from(&structured[..], Path::new("a.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("structured dtype"), "{err}");
     }
 }

@@ -8,13 +8,14 @@ use std::sync::OnceLock;
 use foundobj_core::scene_file::{read_scene, read_scene_bytes, write_scene};
 use libfuzzer_sys::fuzz_target;
 
-/// A scratch file of this process for the round trip.
+/// The round trip's file, removed after every input (nothing is left behind).
 fn scratch() -> &'static PathBuf {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("foundobj-fuzz-scene-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("scratch folder");
-        dir.join("scene.safetensors")
+        std::env::temp_dir().join(format!(
+            "foundobj-fuzz-scene-{}.safetensors",
+            std::process::id()
+        ))
     })
 }
 
@@ -28,6 +29,7 @@ fuzz_target!(|data: &[u8]| {
     let path = scratch();
     write_scene(path, &scene).expect("an accepted scene can be written");
     let back = read_scene(path).expect("a written scene reads back");
+    std::fs::remove_file(path).expect("the scratch file is removed");
     assert!(
         format!("{scene:?}") == format!("{back:?}"),
         "write and read changed the scene"
