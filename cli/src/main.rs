@@ -48,6 +48,8 @@ enum Command {
     Train(Box<commands::train::Args>),
     /// A run's pseudo masks as ScanNet prediction files (and coloured PLYs).
     Export(commands::export::Args),
+    /// Segment scenes with a trained agent (no reward server), as ScanNet prediction files.
+    Segment(commands::segment::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -73,5 +75,6 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(command) => commands::bench::run(command),
         Command::Train(args) => commands::train::run(*args),
         Command::Export(args) => commands::export::run(args),
+        Command::Segment(args) => commands::segment::run(args),
     }
 }

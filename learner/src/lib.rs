@@ -14,6 +14,7 @@ pub mod update;
 pub use error::{LearnerError, Result};
 pub mod auxiliary;
 pub mod checkpoint;
+pub mod inference;
 pub mod iteration;
 pub mod metrics;
 pub mod plots;

@@ -11,6 +11,7 @@ pub mod features;
 pub mod inspect;
 pub mod prepare;
 pub mod score;
+pub mod segment;
 pub mod superpoints;
 pub mod synth;
 pub mod train;

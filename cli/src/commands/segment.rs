@@ -1,0 +1,184 @@
+//! `foundobj segment`: inference with a trained agent (issue 8). The run's last checkpoint
+//! segments every scene asked for — greedy trajectories from every label-free anchor, masks
+//! scored by the policy's confidence and deduplicated (NMS, inclusion) — with no reward
+//! server; the masks are written as ScanNet prediction files (score them with `foundobj
+//! eval`), optionally as coloured PLYs, and `PRED_DIR/segment.json` records masks and seconds
+//! per scene.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use foundobj_core::dataset::Dataset;
+use foundobj_core::export::{write_coloured_ply, write_prediction_files};
+use foundobj_core::mesh::Mesh;
+use foundobj_learner::inference::{
+    MaskScore, NeverAccept, SegmentOptions, Segmenter, scene_predictions,
+};
+use foundobj_learner::train::RunDir;
+use serde::Serialize;
+
+use super::train::RunConfig;
+
+/// Arguments.
+#[derive(clap::Args, Debug)]
+#[command(after_help = "\
+Every possible superpoint of a scene is an anchor; each grows one greedy trajectory (seed \
+argmax, merges with p > 0.5) for the run's max_steps, with no reward, so nothing stops it \
+early. Scenes are prepared without augmentation. Ground truth is never read.")]
+pub struct Args {
+    /// The run folder (written by `foundobj train`; its last checkpoint is used).
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The dataset folder.
+    #[arg(long, value_name = "DIR")]
+    pub dataset: PathBuf,
+    /// Only these scenes (comma-separated ids).
+    #[arg(long, value_delimiter = ',', conflicts_with = "split")]
+    pub scenes: Vec<String>,
+    /// Only this split of the dataset (default: every scene).
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Prediction folder to write (PRED_DIR/<scene>.txt + PRED_DIR/pred_mask/ +
+    /// PRED_DIR/segment.json).
+    #[arg(long, value_name = "PRED_DIR")]
+    pub out: PathBuf,
+    /// Also write PRED_DIR/ply/<scene>.ply, every vertex coloured by its mask.
+    #[arg(long)]
+    pub ply: bool,
+    /// Mask score: `value` (the critic's value at the last merge step) or `confidence` (the
+    /// mean probability of the merge policy's chosen actions).
+    #[arg(long, default_value = "value")]
+    pub score: String,
+    /// Trajectories per anchor: the greedy one and K − 1 sampled ones; the best scored is
+    /// kept.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub best_of: usize,
+    /// Seed of the voxel subsample and of the rollouts' draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `segment.json`.
+#[derive(Debug, Serialize)]
+struct Report {
+    run: PathBuf,
+    checkpoint_iteration: u64,
+    score: &'static str,
+    best_of: usize,
+    scenes: Vec<SceneReport>,
+    mean_seconds: f64,
+}
+
+/// One scene of `segment.json`.
+#[derive(Debug, Serialize)]
+struct SceneReport {
+    scene: String,
+    masks: usize,
+    seconds: f64,
+    anchors: usize,
+    trajectories: usize,
+    candidates: usize,
+}
+
+/// Runs the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let score: MaskScore = args.score.parse()?;
+    if args.best_of == 0 {
+        bail!("--best-of must be at least 1");
+    }
+    let run = RunDir {
+        root: args.run.clone(),
+    };
+    let text = std::fs::read_to_string(run.config()).with_context(|| {
+        format!(
+            "reading {} (is {} a run written by foundobj train?)",
+            run.config().display(),
+            args.run.display()
+        )
+    })?;
+    let config: RunConfig =
+        toml::from_str(&text).with_context(|| format!("{}: invalid", run.config().display()))?;
+    let segmenter = Segmenter::load(&run, config.train)?;
+    let dataset = Dataset::open(&args.dataset)
+        .with_context(|| format!("opening dataset {}", args.dataset.display()))?;
+    let scenes = if !args.scenes.is_empty() {
+        let known = dataset.scene_names();
+        if let Some(missing) = args.scenes.iter().find(|s| !known.contains(s)) {
+            bail!(
+                "dataset {} has no scene {missing:?}",
+                args.dataset.display()
+            );
+        }
+        args.scenes.clone()
+    } else if let Some(split) = &args.split {
+        dataset.split(split)?.to_vec()
+    } else {
+        dataset.scene_names()
+    };
+    if scenes.is_empty() {
+        bail!("no scenes to segment in {}", args.dataset.display());
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let options = SegmentOptions {
+        score,
+        best_of: args.best_of,
+        seed: args.seed,
+    };
+    let mut reports = Vec::with_capacity(scenes.len());
+    for name in &scenes {
+        let scene = dataset.load_scene(name)?;
+        let start = Instant::now();
+        let seg = segmenter
+            .segment(&scene, &NeverAccept, &options)
+            .with_context(|| format!("segmenting {name}"))?;
+        let seconds = start.elapsed().as_secs_f64();
+        let pred = scene_predictions(&scene, &seg.masks);
+        write_prediction_files(&args.out, name, scene.num_points(), &pred)?;
+        if args.ply {
+            let dir = args.out.join("ply");
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let mesh = Mesh {
+                vertices: scene.xyz.clone(),
+                colors: Some(scene.rgb.clone()),
+                alpha: None,
+                normals: Some(scene.normal.clone()),
+                faces: scene.faces.clone().unwrap_or_default(),
+            };
+            write_coloured_ply(&dir.join(format!("{name}.ply")), &mesh, &pred)?;
+        }
+        println!(
+            "{name}: {} masks ({} candidates from {} trajectories) in {seconds:.2} s",
+            seg.masks.len(),
+            seg.candidates,
+            seg.trajectories
+        );
+        reports.push(SceneReport {
+            scene: name.clone(),
+            masks: seg.masks.len(),
+            seconds,
+            anchors: seg.anchors,
+            trajectories: seg.trajectories,
+            candidates: seg.candidates,
+        });
+    }
+    let mean_seconds = reports.iter().map(|r| r.seconds).sum::<f64>() / reports.len() as f64;
+    println!(
+        "{} scenes, {mean_seconds:.2} s per scene (checkpoint of iteration {})",
+        reports.len(),
+        segmenter.iteration()
+    );
+    let report = Report {
+        run: args.run,
+        checkpoint_iteration: segmenter.iteration(),
+        score: score.name(),
+        best_of: args.best_of,
+        scenes: reports,
+        mean_seconds,
+    };
+    let path = args.out.join("segment.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

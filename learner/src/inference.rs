@@ -1,0 +1,409 @@
+//! Inference with a trained agent (`foundobj segment`, issue 8): the last checkpoint's
+//! backbone and policies segment a whole scene without any reward.
+//!
+//! For one scene: the scene prepared without augmentation, its superpoint features without
+//! gradient, every label-free "possible" superpoint as an anchor (not a random subset), one
+//! greedy trajectory per anchor (seed step argmax, merge step `p > 0.5`) for up to
+//! `max_steps`, and (with `best_of > 1`) further sampled trajectories of which the most
+//! confident is kept per anchor. The rollout asks a [`RewardScorer`]; [`NeverAccept`] is the
+//! scorer of inference without a reward server, so every trajectory runs to `max_steps` or
+//! until its frontier is empty. The final regions are scored by the policy's own confidence
+//! ([`MaskScore`]) and deduplicated as the pseudo-label store does (NMS at IoU `nms_iou`, then
+//! inclusion `inclusion`, areas in voxels; [`crate::dedup`]).
+//!
+//! Nothing here reads ground truth.
+
+use std::str::FromStr;
+
+use foundobj_actor::augment::AugmentConfig;
+use foundobj_actor::rollout::{Sampled, run_task};
+use foundobj_actor::trajectory::Trajectory;
+use foundobj_actor::{Candidate, PrepareConfig, PreparedScene, RewardScorer, RewardVerdict};
+use foundobj_core::Scene;
+use foundobj_core::baseline::AGNOSTIC_LABEL;
+use foundobj_core::eval::{PredInstance, ScenePred};
+use foundobj_models::backbone::Backbone;
+use foundobj_models::device::DeviceSpec;
+use foundobj_models::policy::PolicyNet;
+use tch::{Device, nn};
+
+use crate::checkpoint::Checkpoints;
+use crate::dedup::{MaskRef, remove_duplications};
+use crate::error::{LearnerError, Result};
+use crate::train::{RunDir, TrainConfig, mix};
+
+/// How a trajectory's final region is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaskScore {
+    /// The mean, over the trajectory's merge steps and neighbour slots, of the merge policy's
+    /// probability of the action it took (`p` for a merge, `1 − p` for a refusal): how sure
+    /// the policy was of every decision that made the region.
+    Confidence,
+    /// The critic's value at the last merge step: the return the agent expected from the
+    /// state the final region was made from (high when the merge was expected to succeed).
+    Value,
+}
+
+impl FromStr for MaskScore {
+    type Err = LearnerError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "confidence" => Ok(MaskScore::Confidence),
+            "value" => Ok(MaskScore::Value),
+            other => Err(LearnerError::Invalid(format!(
+                "mask score {other:?}: expected confidence or value"
+            ))),
+        }
+    }
+}
+
+impl MaskScore {
+    /// The name `from_str` reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            MaskScore::Confidence => "confidence",
+            MaskScore::Value => "value",
+        }
+    }
+
+    /// The score of `t` (`None` when it took no merge step: a lone seed is never a mask, as
+    /// in training, where such a trajectory is never scored).
+    pub fn of(self, t: &Trajectory) -> Option<f64> {
+        let last = t.merges.last()?;
+        Some(match self {
+            MaskScore::Confidence => {
+                let (sum, n) = t
+                    .merges
+                    .iter()
+                    .flat_map(|m| m.log_probs.iter().skip(1))
+                    .fold((0.0, 0usize), |(s, n), &lp| {
+                        (s + f64::from(lp).exp(), n + 1)
+                    });
+                if n == 0 { 0.0 } else { sum / n as f64 }
+            }
+            MaskScore::Value => f64::from(last.value),
+        })
+    }
+}
+
+/// How a scene is segmented.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentOptions {
+    /// The mask score.
+    pub score: MaskScore,
+    /// Trajectories per anchor: the greedy one, then `best_of − 1` sampled ones; the best
+    /// scored is kept (1 = greedy only).
+    pub best_of: usize,
+    /// Seed of the voxel subsample and of the rollouts' draws (candidate and neighbour slots,
+    /// sampled actions).
+    pub seed: u64,
+}
+
+impl Default for SegmentOptions {
+    fn default() -> Self {
+        SegmentOptions {
+            score: MaskScore::Value,
+            best_of: 1,
+            seed: 0,
+        }
+    }
+}
+
+/// A scorer that never accepts a region: inference without reward servers.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NeverAccept;
+
+impl RewardScorer for NeverAccept {
+    fn score(&self, candidates: &[Candidate]) -> Vec<std::result::Result<RewardVerdict, String>> {
+        let verdict = RewardVerdict {
+            success: false,
+            semantic_ok: false,
+            geometric_ok: false,
+            cost: 1.0,
+            s3d: 0.0,
+        };
+        vec![Ok(verdict); candidates.len()]
+    }
+}
+
+/// One mask of a segmentation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentMask {
+    /// Superpoints, ascending and distinct.
+    pub superpoints: Vec<u32>,
+    /// The mask score ([`MaskScore`]).
+    pub score: f64,
+}
+
+/// A scene's segmentation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segmentation {
+    /// Scene id.
+    pub scene: String,
+    /// The deduplicated masks, best score first.
+    pub masks: Vec<SegmentMask>,
+    /// Anchors (possible superpoints).
+    pub anchors: usize,
+    /// Trajectories kept (one per anchor whose environment was large enough).
+    pub trajectories: usize,
+    /// Masks before deduplication.
+    pub candidates: usize,
+}
+
+/// A trained agent loaded for inference.
+pub struct Segmenter {
+    config: TrainConfig,
+    device: Device,
+    backbone: Backbone,
+    policy: PolicyNet,
+    iteration: u64,
+    // Owns the parameters the networks use.
+    _vars: nn::VarStore,
+}
+
+impl std::fmt::Debug for Segmenter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Segmenter")
+            .field("iteration", &self.iteration)
+            .field("device", &self.device)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Segmenter {
+    /// The networks of `config` with the weights of `run`'s last checkpoint (the same var
+    /// paths as the learner's: `backbone`, `policy`).
+    pub fn load(run: &RunDir, config: TrainConfig) -> Result<Self> {
+        config.validate()?;
+        let dir = run.checkpoints();
+        if !dir.join("state.json").is_file() {
+            return Err(LearnerError::Invalid(format!(
+                "{}: the run has no checkpoint (no state.json; train it first)",
+                dir.display()
+            )));
+        }
+        if config.threads > 0 {
+            tch::set_num_threads(config.threads as i32);
+        }
+        let device = config
+            .device
+            .parse::<DeviceSpec>()
+            .and_then(DeviceSpec::resolve)
+            .map_err(|e| LearnerError::Invalid(format!("device: {e}")))?;
+        let mut vars = nn::VarStore::new(device);
+        let backbone = Backbone::new(&(vars.root() / "backbone"), config.backbone);
+        let policy = PolicyNet::new(&(vars.root() / "policy"), config.policy);
+        let state = Checkpoints::new(&dir)?.load(&mut vars).map_err(|e| {
+            LearnerError::Format(format!(
+                "{}: the checkpoint does not fit the run's config.toml: {e}",
+                dir.display()
+            ))
+        })?;
+        Ok(Segmenter {
+            config,
+            device,
+            backbone,
+            policy,
+            iteration: state.iteration,
+            _vars: vars,
+        })
+    }
+
+    /// The training iteration of the loaded checkpoint.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    /// The run's configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Segments `scene` (see the module documentation); `scorer` is [`NeverAccept`] for
+    /// inference without rewards.
+    pub fn segment(
+        &self,
+        scene: &Scene,
+        scorer: &dyn RewardScorer,
+        options: &SegmentOptions,
+    ) -> Result<Segmentation> {
+        if options.best_of == 0 {
+            return Err(LearnerError::Invalid("best_of must be ≥ 1".into()));
+        }
+        let prepare = PrepareConfig {
+            augment: AugmentConfig {
+                enabled: false,
+                ..self.config.prepare.augment
+            },
+            ..self.config.prepare
+        };
+        let prepared = PreparedScene::new(scene, options.seed, &prepare)?;
+        let features =
+            tch::no_grad(|| self.backbone.forward(&prepared.backbone_input(self.device)));
+        let anchors = prepared.possible_ids();
+        let mut best: Option<(Sampled, Vec<Option<f64>>)> = None;
+        for k in 0..options.best_of {
+            let rollout = foundobj_actor::RolloutConfig {
+                greedy: k == 0,
+                ..self.config.rollout
+            };
+            let sampled = run_task(
+                &self.policy,
+                &prepared,
+                &features,
+                &anchors,
+                mix(options.seed, 0x5e9_0000 + k as u64),
+                scorer,
+                &rollout,
+            )?;
+            let scores: Vec<Option<f64>> = sampled
+                .trajectories
+                .iter()
+                .map(|t| options.score.of(t))
+                .collect();
+            best = Some(match best {
+                None => (sampled, scores),
+                Some((mut kept, mut kept_scores)) => {
+                    // The same anchors give the same skips, so trajectories pair up in order.
+                    for (i, t) in sampled.trajectories.into_iter().enumerate() {
+                        if scores[i].unwrap_or(f64::NEG_INFINITY)
+                            > kept_scores[i].unwrap_or(f64::NEG_INFINITY)
+                        {
+                            kept.trajectories[i] = t;
+                            kept_scores[i] = scores[i];
+                        }
+                    }
+                    (kept, kept_scores)
+                }
+            });
+        }
+        let (sampled, scores) = best.expect("best_of ≥ 1");
+        let min_voxels = self.config.pseudo.min_voxels;
+        let candidates: Vec<SegmentMask> = sampled
+            .trajectories
+            .iter()
+            .zip(scores)
+            .filter_map(|(t, score)| {
+                let score = score?;
+                let voxels: u32 = t
+                    .region
+                    .iter()
+                    .map(|&s| prepared.sp_voxels[s as usize])
+                    .sum();
+                (voxels > min_voxels).then(|| SegmentMask {
+                    superpoints: t.region.clone(),
+                    score,
+                })
+            })
+            .collect();
+        let refs: Vec<MaskRef<'_>> = candidates
+            .iter()
+            .map(|m| MaskRef {
+                superpoints: &m.superpoints,
+                score: m.score,
+            })
+            .collect();
+        let keep = remove_duplications(
+            &refs,
+            &prepared.sp_voxels,
+            self.config.pseudo.nms_iou,
+            self.config.pseudo.inclusion,
+        );
+        let count = candidates.len();
+        let mut masks: Vec<SegmentMask> = candidates
+            .into_iter()
+            .zip(keep)
+            .filter_map(|(m, k)| k.then_some(m))
+            .collect();
+        masks.sort_by(|a, b| b.score.total_cmp(&a.score));
+        Ok(Segmentation {
+            scene: scene.name.clone(),
+            masks,
+            anchors: anchors.len(),
+            trajectories: sampled.trajectories.len(),
+            candidates: count,
+        })
+    }
+}
+
+/// The masks as class-agnostic predictions (vertex lists, in the scene's vertex order).
+pub fn scene_predictions(scene: &Scene, masks: &[SegmentMask]) -> ScenePred {
+    let members = scene.superpoint_members();
+    let instances = masks
+        .iter()
+        .map(|m| {
+            let mut vertices: Vec<u32> = m
+                .superpoints
+                .iter()
+                .filter(|&&s| (s as usize) < members.rows())
+                .flat_map(|&s| members.row(s as usize).iter().copied())
+                .collect();
+            vertices.sort_unstable();
+            PredInstance {
+                vertices,
+                label: AGNOSTIC_LABEL,
+                score: m.score,
+            }
+        })
+        .collect();
+    ScenePred { instances }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use foundobj_actor::trajectory::{MergeStep, SeedStep};
+
+    fn trajectory(merges: Vec<MergeStep>) -> Trajectory {
+        Trajectory {
+            scene: 0,
+            anchor: 0,
+            seed: SeedStep {
+                candidates: vec![0],
+                action: 0,
+                log_prob: 0.0,
+                value: 3.0,
+            },
+            rewards: vec![-1.0; 1 + merges.len()],
+            dones: vec![false; 1 + merges.len()],
+            merges,
+            region: vec![0, 1],
+            verdict: None,
+        }
+    }
+
+    fn merge(log_probs: &[f32], value: f32) -> MergeStep {
+        MergeStep {
+            region: vec![0],
+            neighbours: vec![1; log_probs.len() - 1],
+            actions: vec![true; log_probs.len()],
+            log_probs: log_probs.to_vec(),
+            value,
+        }
+    }
+
+    #[test]
+    fn scores_skip_the_region_token_and_lone_seeds() {
+        let (a, b) = (0.9f32.ln(), 0.6f32.ln());
+        let t = trajectory(vec![merge(&[-9.0, a, b], 1.5), merge(&[-9.0, a], -0.5)]);
+        let c = MaskScore::Confidence.of(&t).unwrap();
+        assert!((c - (0.9 + 0.6 + 0.9) / 3.0).abs() < 1e-6, "{c}");
+        assert_eq!(MaskScore::Value.of(&t), Some(-0.5));
+        assert_eq!(MaskScore::Confidence.of(&trajectory(vec![])), None);
+        assert_eq!(MaskScore::Value.of(&trajectory(vec![])), None);
+        assert!("critic".parse::<MaskScore>().is_err());
+        assert_eq!("value".parse::<MaskScore>().unwrap(), MaskScore::Value);
+    }
+
+    #[test]
+    fn never_accept_rejects_every_candidate() {
+        let c = Candidate {
+            scene: "s".into(),
+            superpoints: vec![1, 2],
+        };
+        let v = NeverAccept.score(&[c.clone(), c]);
+        assert_eq!(v.len(), 2);
+        assert!(v.iter().all(|r| r.as_ref().is_ok_and(|v| !v.success())));
+    }
+}
