@@ -1,0 +1,230 @@
+//! `foundobj segment` end to end: a 2-iteration single-process run on a tiny synthetic
+//! dataset segments its scenes without a reward server; the prediction files parse with
+//! `foundobj eval`, every mask is non-empty, no two survive the store's deduplication rules,
+//! and a missing run or checkpoint is refused with a message that says so.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use foundobj_actor::PrepareConfig;
+use foundobj_actor::PreparedScene;
+use foundobj_actor::augment::AugmentConfig;
+use foundobj_core::dataset::Dataset;
+use foundobj_learner::dedup::{MaskRef, remove_duplications};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn foundobj(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "foundobj {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+const CONFIG: &str = r#"
+[train]
+scenes_per_batch = 2
+checkpoint_every = 2
+
+[train.rollout]
+trajectories = 12
+min_kept = 4
+"#;
+
+/// The masks of one scene's prediction file, as vertex lists, with their scores.
+fn read_masks(pred: &Path, scene: &str, vertices: usize) -> Vec<(Vec<u32>, f64)> {
+    let index = std::fs::read_to_string(pred.join(format!("{scene}.txt"))).unwrap();
+    index
+        .lines()
+        .map(|line| {
+            let parts: Vec<&str> = line.split_whitespace().collect();
+            assert_eq!(parts.len(), 3, "{line}");
+            let mask = std::fs::read_to_string(pred.join(parts[0])).unwrap();
+            let values: Vec<&str> = mask.lines().collect();
+            assert_eq!(values.len(), vertices, "{}", parts[0]);
+            let members = values
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| **v != "0")
+                .map(|(i, _)| i as u32)
+                .collect();
+            (members, parts[2].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn segments_a_trained_run_and_refuses_missing_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    foundobj(&[
+        "synth",
+        "scenes",
+        "--out",
+        s(&data),
+        "--scenes",
+        "2",
+        "--seed",
+        "3",
+        "--min-points",
+        "12000",
+        "--max-points",
+        "16000",
+    ]);
+    let config = tmp.path().join("quick.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let run_dir = tmp.path().join("run");
+    foundobj(&[
+        "train",
+        "--single-process",
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&run_dir),
+        "--config",
+        s(&config),
+        "--iterations",
+        "2",
+        "--seed",
+        "5",
+    ]);
+
+    let pred = tmp.path().join("pred");
+    let out = foundobj(&[
+        "segment",
+        "--run",
+        s(&run_dir),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&pred),
+        "--ply",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("s per scene"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(pred.join("segment.json")).unwrap()).unwrap();
+    assert_eq!(report["checkpoint_iteration"], 2);
+    let scenes = report["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 2);
+
+    let dataset = Dataset::open(&data).unwrap();
+    let prepare = PrepareConfig {
+        augment: AugmentConfig {
+            enabled: false,
+            ..AugmentConfig::default()
+        },
+        ..PrepareConfig::default()
+    };
+    for entry in scenes {
+        let name = entry["scene"].as_str().unwrap();
+        assert!(entry["seconds"].as_f64().unwrap() > 0.0);
+        assert!(pred.join(format!("ply/{name}.ply")).is_file());
+        let scene = dataset.load_scene(name).unwrap();
+        let masks = read_masks(&pred, name, scene.num_points());
+        assert_eq!(masks.len() as u64, entry["masks"].as_u64().unwrap());
+        assert!(!masks.is_empty(), "{name}: no masks");
+        assert!(masks.windows(2).all(|w| w[0].1 >= w[1].1), "best first");
+        // Back to superpoints (every mask is a union of whole superpoints), then the store's
+        // rules with voxel areas: every written mask survives them.
+        let mut sets: Vec<Vec<u32>> = Vec::new();
+        for (vertices, _) in &masks {
+            assert!(!vertices.is_empty(), "{name}: an empty mask");
+            let mut sp: Vec<u32> = vertices
+                .iter()
+                .map(|&v| scene.superpoint[v as usize])
+                .collect();
+            sp.sort_unstable();
+            sp.dedup();
+            let members = scene.superpoint_members();
+            let size: usize = sp.iter().map(|&k| members.row(k as usize).len()).sum();
+            assert_eq!(size, vertices.len(), "{name}: a mask cuts a superpoint");
+            sets.push(sp);
+        }
+        let prepared = PreparedScene::new(&scene, 0, &prepare).unwrap();
+        let refs: Vec<MaskRef<'_>> = sets
+            .iter()
+            .zip(&masks)
+            .map(|(sp, (_, score))| MaskRef {
+                superpoints: sp,
+                score: *score,
+            })
+            .collect();
+        let keep = remove_duplications(&refs, &prepared.sp_voxels, 0.5, 0.8);
+        assert!(keep.iter().all(|&k| k), "{name}: duplicates were written");
+    }
+    let out = foundobj(&[
+        "eval",
+        "--gt",
+        s(&data.join("gt")),
+        "--pred",
+        s(&pred),
+        "--json",
+    ]);
+    let ap: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["ap", "ap50", "ap25"] {
+        let v = ap[key].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&v), "{key} = {v}");
+    }
+
+    // A folder that is not a run.
+    let nowhere = tmp.path().join("nowhere");
+    let out = run(&[
+        "segment",
+        "--run",
+        s(&nowhere),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&pred),
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("config.toml"), "{stderr}");
+    // A run without a checkpoint.
+    let bare = tmp.path().join("bare");
+    std::fs::create_dir_all(&bare).unwrap();
+    std::fs::copy(run_dir.join("config.toml"), bare.join("config.toml")).unwrap();
+    let out = run(&[
+        "segment",
+        "--run",
+        s(&bare),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&pred),
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no checkpoint"), "{stderr}");
+    assert!(
+        !bare.join("checkpoints").exists(),
+        "nothing is created in the run"
+    );
+    // An unknown scene.
+    let out = run(&[
+        "segment",
+        "--run",
+        s(&run_dir),
+        "--dataset",
+        s(&data),
+        "--scenes",
+        "scene0000_00,nope",
+        "--out",
+        s(&pred),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no scene \"nope\""));
+}
