@@ -67,14 +67,19 @@ impl MaskScore {
         }
     }
 
-    /// The score of `t` (`None` when it took no merge step: a lone seed is never a mask, as
-    /// in training, where such a trajectory is never scored).
+    /// The score of `t`'s final region (`None` when it took no merge step: a lone seed is
+    /// never a mask, as in training, where such a trajectory is never scored).
     pub fn of(self, t: &Trajectory) -> Option<f64> {
-        let last = t.merges.last()?;
+        self.after_step(t, t.merges.len().checked_sub(1)?)
+    }
+
+    /// The score of the region `t` had after merge step `step` (0-based), from the steps up
+    /// to it.
+    pub fn after_step(self, t: &Trajectory, step: usize) -> Option<f64> {
+        let merges = t.merges.get(..=step)?;
         Some(match self {
             MaskScore::Confidence => {
-                let (sum, n) = t
-                    .merges
+                let (sum, n) = merges
                     .iter()
                     .flat_map(|m| m.log_probs.iter().skip(1))
                     .fold((0.0, 0usize), |(s, n), &lp| {
@@ -82,9 +87,15 @@ impl MaskScore {
                     });
                 if n == 0 { 0.0 } else { sum / n as f64 }
             }
-            MaskScore::Value => f64::from(last.value),
+            MaskScore::Value => f64::from(merges[step].value),
         })
     }
+}
+
+/// The region `t` had after merge step `step` (0-based): the next step's starting region, or
+/// the final one.
+fn region_after(t: &Trajectory, step: usize) -> &[u32] {
+    t.merges.get(step + 1).map_or(&t.region, |m| &m.region)
 }
 
 /// How a scene is segmented.
@@ -98,6 +109,10 @@ pub struct SegmentOptions {
     /// Seed of the voxel subsample and of the rollouts' draws (candidate and neighbour slots,
     /// sampled actions).
     pub seed: u64,
+    /// Every region a trajectory passes through after a merge step is a candidate mask (scored
+    /// from the steps up to it), not only its final region: without a reward nothing stops a
+    /// trajectory when it has found an object, so the object may be an earlier region.
+    pub every_step: bool,
 }
 
 impl Default for SegmentOptions {
@@ -106,6 +121,7 @@ impl Default for SegmentOptions {
             score: MaskScore::Value,
             best_of: 1,
             seed: 0,
+            every_step: false,
         }
     }
 }
@@ -278,22 +294,27 @@ impl Segmenter {
                 }
             });
         }
-        let (sampled, scores) = best.expect("best_of ≥ 1");
+        let (sampled, _) = best.expect("best_of ≥ 1");
         let min_voxels = self.config.pseudo.min_voxels;
+        let sp_voxels = &prepared.sp_voxels;
         let candidates: Vec<SegmentMask> = sampled
             .trajectories
             .iter()
-            .zip(scores)
-            .filter_map(|(t, score)| {
-                let score = score?;
-                let voxels: u32 = t
-                    .region
-                    .iter()
-                    .map(|&s| prepared.sp_voxels[s as usize])
-                    .sum();
-                (voxels > min_voxels).then(|| SegmentMask {
-                    superpoints: t.region.clone(),
-                    score,
+            .flat_map(|t| {
+                let last = t.merges.len();
+                let first = if options.every_step {
+                    0
+                } else {
+                    last.saturating_sub(1)
+                };
+                (first..last).filter_map(move |step| {
+                    let score = options.score.after_step(t, step)?;
+                    let region = region_after(t, step);
+                    let voxels: u32 = region.iter().map(|&s| sp_voxels[s as usize]).sum();
+                    (voxels > min_voxels).then(|| SegmentMask {
+                        superpoints: region.to_vec(),
+                        score,
+                    })
                 })
             })
             .collect();
@@ -390,6 +411,12 @@ mod tests {
         let c = MaskScore::Confidence.of(&t).unwrap();
         assert!((c - (0.9 + 0.6 + 0.9) / 3.0).abs() < 1e-6, "{c}");
         assert_eq!(MaskScore::Value.of(&t), Some(-0.5));
+        assert_eq!(MaskScore::Value.after_step(&t, 0), Some(1.5));
+        let c0 = MaskScore::Confidence.after_step(&t, 0).unwrap();
+        assert!((c0 - 0.75).abs() < 1e-6, "{c0}");
+        assert_eq!(MaskScore::Value.after_step(&t, 2), None);
+        assert_eq!(region_after(&t, 0), [0]);
+        assert_eq!(region_after(&t, 1), [0, 1]);
         assert_eq!(MaskScore::Confidence.of(&trajectory(vec![])), None);
         assert_eq!(MaskScore::Value.of(&trajectory(vec![])), None);
         assert!("critic".parse::<MaskScore>().is_err());

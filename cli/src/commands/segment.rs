@@ -57,6 +57,10 @@ pub struct Args {
     /// Seed of the voxel subsample and of the rollouts' draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Every region a trajectory passes through after a merge step is a candidate mask, not
+    /// only its final one.
+    #[arg(long)]
+    pub every_step: bool,
 }
 
 /// `segment.json`.
@@ -66,6 +70,7 @@ struct Report {
     checkpoint_iteration: u64,
     score: &'static str,
     best_of: usize,
+    every_step: bool,
     scenes: Vec<SceneReport>,
     mean_seconds: f64,
 }
@@ -125,6 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         score,
         best_of: args.best_of,
         seed: args.seed,
+        every_step: args.every_step,
     };
     let mut reports = Vec::with_capacity(scenes.len());
     for name in &scenes {
@@ -174,6 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         checkpoint_iteration: segmenter.iteration(),
         score: score.name(),
         best_of: args.best_of,
+        every_step: args.every_step,
         scenes: reports,
         mean_seconds,
     };
