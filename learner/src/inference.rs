@@ -14,6 +14,7 @@
 //! Nothing here reads ground truth.
 
 use std::str::FromStr;
+use std::time::Instant;
 
 use foundobj_actor::augment::AugmentConfig;
 use foundobj_actor::rollout::{Sampled, run_task};
@@ -254,9 +255,12 @@ impl Segmenter {
             },
             ..self.config.prepare
         };
+        let start = Instant::now();
         let prepared = PreparedScene::new(scene, options.seed, &prepare)?;
+        let prepare_s = start.elapsed().as_secs_f64();
         let features =
             tch::no_grad(|| self.backbone.forward(&prepared.backbone_input(self.device)));
+        let features_s = start.elapsed().as_secs_f64() - prepare_s;
         let anchors = prepared.possible_ids();
         let mut best: Option<(Sampled, Vec<Option<f64>>)> = None;
         for k in 0..options.best_of {
@@ -295,6 +299,7 @@ impl Segmenter {
             });
         }
         let (sampled, _) = best.expect("best_of ≥ 1");
+        let rollout_s = start.elapsed().as_secs_f64() - prepare_s - features_s;
         let min_voxels = self.config.pseudo.min_voxels;
         let sp_voxels = &prepared.sp_voxels;
         let candidates: Vec<SegmentMask> = sampled
@@ -338,6 +343,14 @@ impl Segmenter {
             .filter_map(|(m, k)| k.then_some(m))
             .collect();
         masks.sort_by(|a, b| b.score.total_cmp(&a.score));
+        tracing::debug!(
+            scene = %scene.name,
+            prepare_s,
+            features_s,
+            rollout_s,
+            dedup_s = start.elapsed().as_secs_f64() - prepare_s - features_s - rollout_s,
+            "segmented"
+        );
         Ok(Segmentation {
             scene: scene.name.clone(),
             masks,
