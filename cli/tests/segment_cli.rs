@@ -1,16 +1,20 @@
 //! `foundobj segment` end to end: a 2-iteration single-process run on a tiny synthetic
 //! dataset segments its scenes without a reward server; the prediction files parse with
 //! `foundobj eval`, every mask is non-empty, no two survive the store's deduplication rules,
-//! and a missing run or checkpoint is refused with a message that says so.
+//! and a missing run or checkpoint is refused with a message that says so; with a real
+//! reward server only accepted regions are written, with the reward's score.
 
+use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 use foundobj_actor::PrepareConfig;
 use foundobj_actor::PreparedScene;
 use foundobj_actor::augment::AugmentConfig;
 use foundobj_core::dataset::Dataset;
 use foundobj_learner::dedup::{MaskRef, remove_duplications};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
 
 fn run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_foundobj"))
@@ -178,6 +182,73 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
         let v = ap[key].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&v), "{key} = {v}");
     }
+
+    // With a reward server: trajectories stop on success, only accepted regions are masks,
+    // scored by the reward's pseudo-label score (1 − cost for the semantic-only rule).
+    let mut server = Command::new(env!("CARGO_BIN_EXE_reward-server"))
+        .args(["--dataset", s(&data), "--listen", "127.0.0.1:0"])
+        .args(["--rule", "semantic-only"])
+        .env_remove("FOUNDOBJ_TOKEN")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let address = line
+        .trim()
+        .strip_prefix("listening grpc://")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    let rewarded = tmp.path().join("rewarded");
+    let out = run(&[
+        "segment",
+        "--run",
+        s(&run_dir),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&rewarded),
+        "--reward",
+        &address,
+        "--score",
+        "reward",
+        "--best-of",
+        "4",
+    ]);
+    kill(Pid::from_raw(server.id() as i32), Signal::SIGTERM).unwrap();
+    server.wait().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut accepted = 0;
+    for name in ["scene0000_00", "scene0001_00"] {
+        let scene = dataset.load_scene(name).unwrap();
+        for (vertices, score) in read_masks(&rewarded, name, scene.num_points()) {
+            assert!(!vertices.is_empty());
+            assert!(score > 0.0 && score <= 1.0, "{name}: reward score {score}");
+            accepted += 1;
+        }
+    }
+    assert!(accepted > 0, "the reward server accepted no region");
+    // The reward score without a reward server is refused.
+    let out = run(&[
+        "segment",
+        "--run",
+        s(&run_dir),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&rewarded),
+        "--score",
+        "reward",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--reward"));
 
     // A folder that is not a run.
     let nowhere = tmp.path().join("nowhere");

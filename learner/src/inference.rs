@@ -43,6 +43,9 @@ pub enum MaskScore {
     /// The critic's value at the last merge step: the return the agent expected from the
     /// state the final region was made from (high when the merge was expected to succeed).
     Value,
+    /// The reward's pseudo-label score of an accepted final region (REFERENCE §2.8); needs a
+    /// scorer that accepts regions (a reward server), and no other region gets a score.
+    Reward,
 }
 
 impl FromStr for MaskScore {
@@ -52,8 +55,9 @@ impl FromStr for MaskScore {
         match s {
             "confidence" => Ok(MaskScore::Confidence),
             "value" => Ok(MaskScore::Value),
+            "reward" => Ok(MaskScore::Reward),
             other => Err(LearnerError::Invalid(format!(
-                "mask score {other:?}: expected confidence or value"
+                "mask score {other:?}: expected confidence, value or reward"
             ))),
         }
     }
@@ -65,6 +69,7 @@ impl MaskScore {
         match self {
             MaskScore::Confidence => "confidence",
             MaskScore::Value => "value",
+            MaskScore::Reward => "reward",
         }
     }
 
@@ -89,6 +94,12 @@ impl MaskScore {
                 if n == 0 { 0.0 } else { sum / n as f64 }
             }
             MaskScore::Value => f64::from(merges[step].value),
+            MaskScore::Reward => {
+                if step + 1 != t.merges.len() {
+                    return None;
+                }
+                t.verdict?.pseudo_score()?
+            }
         })
     }
 }
@@ -114,6 +125,9 @@ pub struct SegmentOptions {
     /// from the steps up to it), not only its final region: without a reward nothing stops a
     /// trajectory when it has found an object, so the object may be an earlier region.
     pub every_step: bool,
+    /// Only regions the scorer accepted are masks (with a reward server; trajectories then
+    /// stop on success, as in training).
+    pub accepted_only: bool,
 }
 
 impl Default for SegmentOptions {
@@ -123,6 +137,7 @@ impl Default for SegmentOptions {
             best_of: 1,
             seed: 0,
             every_step: false,
+            accepted_only: false,
         }
     }
 }
@@ -305,9 +320,10 @@ impl Segmenter {
         let candidates: Vec<SegmentMask> = sampled
             .trajectories
             .iter()
+            .filter(|t| !options.accepted_only || t.success())
             .flat_map(|t| {
                 let last = t.merges.len();
-                let first = if options.every_step {
+                let first = if options.every_step && !options.accepted_only {
                     0
                 } else {
                     last.saturating_sub(1)
@@ -424,6 +440,7 @@ mod tests {
         let c = MaskScore::Confidence.of(&t).unwrap();
         assert!((c - (0.9 + 0.6 + 0.9) / 3.0).abs() < 1e-6, "{c}");
         assert_eq!(MaskScore::Value.of(&t), Some(-0.5));
+        assert_eq!(MaskScore::Reward.of(&t), None, "not accepted");
         assert_eq!(MaskScore::Value.after_step(&t, 0), Some(1.5));
         let c0 = MaskScore::Confidence.after_step(&t, 0).unwrap();
         assert!((c0 - 0.75).abs() < 1e-6, "{c0}");

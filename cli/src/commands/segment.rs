@@ -6,9 +6,11 @@
 //! per scene.
 
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use foundobj_actor::RewardScorer;
+use foundobj_actor::remote::RemoteScorer;
 use foundobj_core::dataset::Dataset;
 use foundobj_core::export::{write_coloured_ply, write_prediction_files};
 use foundobj_core::mesh::Mesh;
@@ -16,6 +18,7 @@ use foundobj_learner::inference::{
     MaskScore, NeverAccept, SegmentOptions, Segmenter, scene_predictions,
 };
 use foundobj_learner::train::RunDir;
+use reward_server::pool::RewardPool;
 use serde::Serialize;
 
 use super::train::RunConfig;
@@ -46,8 +49,8 @@ pub struct Args {
     /// Also write PRED_DIR/ply/<scene>.ply, every vertex coloured by its mask.
     #[arg(long)]
     pub ply: bool,
-    /// Mask score: `value` (the critic's value at the last merge step) or `confidence` (the
-    /// mean probability of the merge policy's chosen actions).
+    /// Mask score: `value` (the critic's value at the last merge step), `confidence` (the
+    /// mean probability of the merge policy's chosen actions) or, with --reward, `reward`.
     #[arg(long, default_value = "value")]
     pub score: String,
     /// Trajectories per anchor: the greedy one and K − 1 sampled ones; the best scored is
@@ -58,9 +61,17 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Every region a trajectory passes through after a merge step is a candidate mask, not
-    /// only its final one.
+    /// only its final one (without --reward).
     #[arg(long)]
     pub every_step: bool,
+    /// Ask these reward servers (comma-separated gRPC or shm:// addresses, serving the same
+    /// dataset): trajectories stop on success as in training, and only accepted regions are
+    /// masks (`--score reward` scores them with the reward's pseudo-label score).
+    #[arg(long, value_name = "ADDR", value_delimiter = ',')]
+    pub reward: Vec<String>,
+    /// How the reward servers are reached (with --reward).
+    #[command(flatten)]
+    pub security: foundobj_security::ClientSecurityArgs,
 }
 
 /// `segment.json`.
@@ -71,6 +82,7 @@ struct Report {
     score: &'static str,
     best_of: usize,
     every_step: bool,
+    reward: Vec<String>,
     scenes: Vec<SceneReport>,
     mean_seconds: f64,
 }
@@ -131,13 +143,42 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         best_of: args.best_of,
         seed: args.seed,
         every_step: args.every_step,
+        accepted_only: !args.reward.is_empty(),
+    };
+    if score == MaskScore::Reward && args.reward.is_empty() {
+        bail!("--score reward needs --reward ADDR");
+    }
+    // With --reward: the reward servers behind the rollout's scorer, on a runtime of their own.
+    let remote = if args.reward.is_empty() {
+        None
+    } else {
+        let security = args.security.load()?;
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .context("starting the async runtime")?;
+        let pool = runtime
+            .block_on(RewardPool::connect(
+                &args.reward,
+                Duration::from_secs(60),
+                1 << 30,
+                &security,
+            ))
+            .with_context(|| format!("connecting to the reward servers {:?}", args.reward))?;
+        let scorer = RemoteScorer::new(pool, runtime.handle().clone());
+        Some((runtime, scorer))
+    };
+    let scorer: &dyn RewardScorer = match &remote {
+        Some((_, s)) => s,
+        None => &NeverAccept,
     };
     let mut reports = Vec::with_capacity(scenes.len());
     for name in &scenes {
         let scene = dataset.load_scene(name)?;
         let start = Instant::now();
         let seg = segmenter
-            .segment(&scene, &NeverAccept, &options)
+            .segment(&scene, scorer, &options)
             .with_context(|| format!("segmenting {name}"))?;
         let seconds = start.elapsed().as_secs_f64();
         let pred = scene_predictions(&scene, &seg.masks);
@@ -181,6 +222,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         score: score.name(),
         best_of: args.best_of,
         every_step: args.every_step,
+        reward: args.reward,
         scenes: reports,
         mean_seconds,
     };
