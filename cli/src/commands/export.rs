@@ -35,15 +35,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let run = RunDir {
         root: args.run.clone(),
     };
-    let text = std::fs::read_to_string(run.config()).with_context(|| {
-        format!(
-            "reading {} (is {} a run?)",
-            run.config().display(),
-            args.run.display()
-        )
-    })?;
-    let config: RunConfig =
-        toml::from_str(&text).with_context(|| format!("{}: invalid", run.config().display()))?;
+    let config = RunConfig::read(&run)?;
     if !run.pseudo().is_dir() {
         bail!(
             "{}: the run has no pseudo-label store",

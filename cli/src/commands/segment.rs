@@ -107,15 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let run = RunDir {
         root: args.run.clone(),
     };
-    let text = std::fs::read_to_string(run.config()).with_context(|| {
-        format!(
-            "reading {} (is {} a run written by foundobj train?)",
-            run.config().display(),
-            args.run.display()
-        )
-    })?;
-    let config: RunConfig =
-        toml::from_str(&text).with_context(|| format!("{}: invalid", run.config().display()))?;
+    let config = RunConfig::read(&run)?;
     let segmenter = Segmenter::load(&run, config.train)?;
     let dataset = Dataset::open(&args.dataset)
         .with_context(|| format!("opening dataset {}", args.dataset.display()))?;

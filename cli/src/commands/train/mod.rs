@@ -109,6 +109,21 @@ pub struct RunConfig {
     pub reward: ScoringConfig,
 }
 
+impl RunConfig {
+    /// Reads the config.toml of the run folder `run` (what `export` and `segment` start from).
+    pub fn read(run: &foundobj_learner::train::RunDir) -> anyhow::Result<Self> {
+        let path = run.config();
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "reading {} (is {} a run written by foundobj train?)",
+                path.display(),
+                run.root.display()
+            )
+        })?;
+        toml::from_str(&text).with_context(|| format!("{}: invalid", path.display()))
+    }
+}
+
 /// The reward section's default: the reference's scoring with the semantic-only rule (the
 /// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
 fn default_reward() -> ScoringConfig {
