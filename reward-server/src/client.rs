@@ -53,7 +53,10 @@ impl RewardClient {
             .connect_timeout(timeout);
         let uri = endpoint.uri().clone();
         let channel = endpoint.connect().await.map_err(|e| {
-            Error::Unavailable(format!("cannot reach the reward server at {uri}: {e}"))
+            Error::Unavailable(format!(
+                "cannot reach the reward server at {uri}: {}",
+                foundobj_security::error_chain(&e)
+            ))
         })?;
         Ok(RewardClient::Grpc(
             RewardServiceClient::new(security.wrap(channel))

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 use std::sync::Arc;
+use std::time::Duration;
 
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::interceptor::InterceptedService;
@@ -12,6 +13,22 @@ use tonic::{Request, Status};
 use crate::error::{Result, SecurityError};
 use crate::guard::AUTHORIZATION;
 use crate::token::Token;
+
+/// Interval and timeout of the HTTP/2 keepalive pings of every client endpoint.
+pub const KEEPALIVE: Duration = Duration::from_secs(10);
+
+/// `e` and every error that caused it, outermost first, joined with `: ` (tonic's transport
+/// error alone reads "transport error"; the OS error that explains it is at the end).
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
 
 /// How a client verifies a TLS server: the CA certificate(s) that signed its certificate, and
 /// the name to check it for (default: the address's host).
@@ -109,10 +126,17 @@ impl ClientSecurity {
     /// timeouts and connect, then wrap the channel with [`ClientSecurity::wrap`].
     pub fn endpoint(&self, address: &str) -> Result<Endpoint> {
         let uri = self.uri(address)?;
-        let endpoint = Endpoint::from_shared(uri).map_err(|e| SecurityError::Address {
-            address: address.to_string(),
-            problem: e.to_string(),
-        })?;
+        let endpoint = Endpoint::from_shared(uri)
+            .map_err(|e| SecurityError::Address {
+                address: address.to_string(),
+                problem: e.to_string(),
+            })?
+            // A peer that vanished without closing (its host or link went down) is noticed
+            // by an unanswered HTTP/2 ping within about 2 × KEEPALIVE, instead of calls
+            // hanging until their own deadline.
+            .http2_keep_alive_interval(KEEPALIVE)
+            .keep_alive_timeout(KEEPALIVE)
+            .keep_alive_while_idle(true);
         match &self.tls {
             None => Ok(endpoint),
             Some(tls) => {
@@ -196,5 +220,24 @@ mod tests {
             .call(Request::new(()))
             .unwrap();
         assert!(r.metadata().get(AUTHORIZATION).is_none());
+    }
+
+    #[tokio::test]
+    async fn a_failed_connect_names_its_os_error() {
+        // A port nothing listens on: tonic says "transport error", the chain says why.
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let e = ClientSecurity::default()
+            .endpoint(&format!("127.0.0.1:{port}"))
+            .unwrap()
+            .connect()
+            .await
+            .unwrap_err();
+        let text = error_chain(&e);
+        assert!(text.starts_with("transport error: "), "{text}");
+        assert!(text.to_lowercase().contains("refused"), "{text}");
     }
 }

@@ -28,7 +28,7 @@ pub mod testing;
 pub mod token;
 
 pub use args::{ClientSecurityArgs, ServerSecurityArgs};
-pub use client::{AuthChannel, ClientAuth, ClientSecurity};
+pub use client::{AuthChannel, ClientAuth, ClientSecurity, error_chain};
 pub use error::{Result, SecurityError};
 pub use guard::Guard;
 pub use server::{ServerSecurity, TlsIdentity};

@@ -43,7 +43,11 @@ fn status(s: tonic::Status) -> ActorError {
         | tonic::Code::DeadlineExceeded
         | tonic::Code::Aborted
         | tonic::Code::ResourceExhausted => {
-            ActorError::Unavailable(format!("learner: {}", s.message()))
+            // The transport's cause (e.g. the OS error of a failed connect) is in the source.
+            let cause = std::error::Error::source(&s)
+                .map(|c| format!(": {}", foundobj_security::error_chain(c)))
+                .unwrap_or_default();
+            ActorError::Unavailable(format!("learner: {}{cause}", s.message()))
         }
         tonic::Code::NotFound => ActorError::NotFound(s.message().to_string()),
         _ => ActorError::Invalid(format!("learner: {}", s.message())),
@@ -78,7 +82,10 @@ impl LearnerLink {
             .tcp_nodelay(true);
         let uri = endpoint.uri().clone();
         let channel = endpoint.connect().await.map_err(|e| {
-            ActorError::Unavailable(format!("cannot reach the learner at {uri}: {e}"))
+            ActorError::Unavailable(format!(
+                "cannot reach the learner at {uri}: {}",
+                foundobj_security::error_chain(&e)
+            ))
         })?;
         Ok(LearnerLink::Grpc {
             client: Box::new(
