@@ -26,6 +26,7 @@ pub fn verdict(s: &ScoreResult) -> RewardVerdict {
             .geometric
             .as_ref()
             .map_or(0.0, |e| f64::from(e.dominant_fraction)),
+        success_at_default: s.success_at_default,
     }
 }
 

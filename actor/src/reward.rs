@@ -25,6 +25,9 @@ pub struct RewardVerdict {
     /// Fraction of points in the dominant DBSCAN cluster (0 when the geometric test did not
     /// run or failed).
     pub s3d: f64,
+    /// Whether the rule would accept the region at the semantic default threshold, the bar of
+    /// an empty bank (a verdict that does not tighten as the banks fill).
+    pub success_at_default: bool,
 }
 
 impl RewardVerdict {

@@ -78,6 +78,7 @@ struct Live {
     region: Vec<u32>,
     frontier: Vec<u32>,
     verdict: Option<RewardVerdict>,
+    success_at_default: bool,
     done: bool,
 }
 
@@ -225,6 +226,7 @@ fn sample_inner(
             region: Vec::new(),
             frontier: Vec::new(),
             verdict: None,
+            success_at_default: false,
             done: false,
         });
     }
@@ -375,6 +377,7 @@ fn sample_inner(
             })?;
             let t = &mut live[i];
             let success = verdict.success();
+            t.success_at_default |= verdict.success_at_default;
             t.verdict = Some(verdict);
             t.rewards.push(if success {
                 config.success_reward
@@ -401,6 +404,7 @@ fn sample_inner(
             dones: t.dones,
             region: t.region,
             verdict: t.verdict,
+            success_at_default: t.success_at_default,
         })
         .collect();
     Ok(batch)
@@ -442,6 +446,7 @@ pub fn finish_batch(
     }
     batch.sampled = trajectories.len();
     batch.successes = trajectories.iter().filter(|t| t.success()).count();
+    batch.successes_at_default = trajectories.iter().filter(|t| t.success_at_default).count();
     batch.mean_length =
         trajectories.iter().map(|t| t.len()).sum::<usize>() as f64 / trajectories.len() as f64;
     batch.mean_return = trajectories

@@ -51,6 +51,11 @@ pub struct Trajectory {
     pub region: Vec<u32>,
     /// The verdict on the last scored region (`None` when no merge step ran).
     pub verdict: Option<RewardVerdict>,
+    /// Whether any scored region passed the rule at the semantic default threshold
+    /// ([`RewardVerdict::success_at_default`]). In the official variant a trajectory that
+    /// succeeds did so too (a full bank's bar is never above the default), and one that
+    /// fails against a tightened bank may still have.
+    pub success_at_default: bool,
 }
 
 impl Trajectory {
@@ -90,6 +95,10 @@ pub struct RolloutBatch {
     pub candidates_scored: usize,
     /// Successful trajectories among the sampled ones (before dropping).
     pub successes: usize,
+    /// Sampled trajectories (before dropping) that reached a region the rule accepts at the
+    /// semantic default threshold: the success rate a fixed bar would give, which — unlike
+    /// `successes` — does not fall as the banks fill with ever lower costs.
+    pub successes_at_default: usize,
     /// Mean length of the sampled trajectories (before dropping).
     pub mean_length: f64,
     /// Mean undiscounted return of the sampled trajectories (before dropping).

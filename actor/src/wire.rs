@@ -89,7 +89,9 @@ pub fn trajectory_record(t: &Trajectory) -> pb::Trajectory {
             geometric_ok: v.geometric_ok,
             cost: v.cost,
             s3d: v.s3d,
+            success_at_default: v.success_at_default,
         }),
+        success_at_default: t.success_at_default,
     }
 }
 
@@ -231,6 +233,8 @@ pub fn trajectory_from_record(
             geometric_ok: v.geometric_ok,
             cost: v.cost,
             s3d: v.s3d,
+            success_at_default: v.success_at_default,
         }),
+        success_at_default: record.success_at_default,
     })
 }

@@ -72,6 +72,7 @@ impl RewardScorer for AtLeastThree {
                     geometric_ok: false,
                     cost: 0.1,
                     s3d: 0.0,
+                    success_at_default: c.superpoints.len() >= 3,
                 })
             })
             .collect()

@@ -179,6 +179,7 @@ fn one_actor_gives_the_single_process_metrics() {
         "kept_trajectories",
         "skipped_anchors",
         "success_rate",
+        "success_rate_at_default",
         "mean_return",
         "candidates_scored",
         "loss",

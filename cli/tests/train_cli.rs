@@ -114,6 +114,7 @@ fn label_free_resumable_and_exportable() {
     let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
     for col in [
         "success_rate",
+        "success_rate_at_default",
         "mean_episode_length",
         "mean_return",
         "loss",

@@ -154,6 +154,7 @@ impl RewardScorer for NeverAccept {
             geometric_ok: false,
             cost: 1.0,
             s3d: 0.0,
+            success_at_default: false,
         };
         vec![Ok(verdict); candidates.len()]
     }
@@ -420,6 +421,7 @@ mod tests {
             merges,
             region: vec![0, 1],
             verdict: None,
+            success_at_default: false,
         }
     }
 

@@ -466,6 +466,10 @@ impl<'a> Learner<'a> {
         row.set("skipped_anchors", batch.skipped as f64);
         if batch.sampled > 0 {
             row.set("success_rate", batch.successes as f64 / sampled);
+            row.set(
+                "success_rate_at_default",
+                batch.successes_at_default as f64 / sampled,
+            );
             row.set("mean_episode_length", batch.mean_length);
             row.set("mean_return", batch.mean_return);
             row.set("mean_step_reward", batch.mean_return / batch.mean_length);

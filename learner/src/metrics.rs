@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{LearnerError, Result};
 
 /// The columns of `metrics.csv`, in order.
-pub const COLUMNS: [&str; 41] = [
+pub const COLUMNS: [&str; 42] = [
     "iteration",
     "elapsed_s",
     "scenes",
@@ -15,6 +15,7 @@ pub const COLUMNS: [&str; 41] = [
     "kept_trajectories",
     "skipped_anchors",
     "success_rate",
+    "success_rate_at_default",
     "mean_episode_length",
     "mean_return",
     "mean_step_reward",

@@ -15,7 +15,11 @@ use crate::metrics::MetricsRow;
 
 /// The plots: file stem, title, and the columns drawn in it.
 pub const PLOTS: [(&str, &str, &[&str]); 7] = [
-    ("success", "trajectory success rate", &["success_rate"]),
+    (
+        "success",
+        "trajectory success rate (against the banks; at the default threshold)",
+        &["success_rate", "success_rate_at_default"],
+    ),
     (
         "episode",
         "episode length and return",

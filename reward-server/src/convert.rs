@@ -66,6 +66,7 @@ pub fn result(r: &ScoreResult) -> pb::CandidateResult {
     pb::CandidateResult {
         reward: r.reward,
         success: r.success,
+        success_at_default: r.success_at_default,
         evidence: Some(pb::Evidence {
             eligibility: Some(pb::Eligibility {
                 eligible: e.eligibility.eligible,
@@ -90,6 +91,7 @@ pub fn result(r: &ScoreResult) -> pb::CandidateResult {
                 bank_rank: s.bank_rank.map_or(0, |r| r as u32),
                 bank_len: s.bank_len as u32,
                 degenerate: s.degenerate,
+                pass_at_default: s.pass_at_default,
             }),
         }),
     }
@@ -103,6 +105,7 @@ pub fn result_back(r: &pb::CandidateResult) -> ScoreResult {
     ScoreResult {
         reward: r.reward,
         success: r.success,
+        success_at_default: r.success_at_default,
         evidence: Evidence {
             eligibility: Eligibility {
                 eligible: el.eligible,
@@ -127,6 +130,7 @@ pub fn result_back(r: &pb::CandidateResult) -> ScoreResult {
                 bank_rank: (s.bank_rank > 0).then_some(s.bank_rank as usize),
                 bank_len: s.bank_len as usize,
                 degenerate: s.degenerate,
+                pass_at_default: s.pass_at_default,
             }),
         },
     }

@@ -167,6 +167,39 @@ fn the_official_bank_fills_and_then_sets_the_threshold() {
 }
 
 #[test]
+fn success_at_the_default_threshold_does_not_tighten_with_the_bank() {
+    let core = semantic_core(Default::default());
+    let windows: Vec<_> = common::windows()
+        .into_iter()
+        .map(|w| cand("a", w))
+        .collect();
+    // Fill the bank, then judge the same regions again against its tighter bar.
+    core.score(&windows);
+    let threshold = core.bank_threshold("a").unwrap();
+    assert!(
+        threshold < 0.5,
+        "the full bank tightens the bar: {threshold}"
+    );
+    let results: Vec<_> = core
+        .score(&windows)
+        .into_iter()
+        .map(Result::unwrap)
+        .collect();
+    let mut only_at_default = 0;
+    for r in &results {
+        let s = r.evidence.semantic.as_ref().unwrap();
+        assert_eq!(s.pass_at_default, !s.degenerate && s.cost <= 0.5);
+        assert_eq!(r.success_at_default, s.pass_at_default);
+        assert!(!r.success || r.success_at_default, "{r:?}");
+        only_at_default += usize::from(r.success_at_default && !r.success);
+    }
+    assert!(
+        only_at_default > 0,
+        "some regions pass the default bar but not the bank's"
+    );
+}
+
+#[test]
 fn read_only_banks_stay_empty_and_snapshots_round_trip() {
     let core = semantic_core(ScoringConfig {
         update_banks: false,

@@ -420,7 +420,9 @@ fn trajectory_batch(dir: &Path) -> Result<()> {
             geometric_ok: false,
             cost: 0.125,
             s3d: 0.75,
+            success_at_default: true,
         }),
+        success_at_default: true,
     };
     let short = pb::Trajectory {
         anchor: 7,

@@ -90,6 +90,8 @@ pub struct Status {
     pub elapsed_s: f64,
     /// Success rate of the last iteration's trajectories.
     pub success_rate: Option<f64>,
+    /// Their success rate at the semantic default threshold (independent of the banks).
+    pub success_rate_at_default: Option<f64>,
     /// Mean return of the last iteration.
     pub mean_return: Option<f64>,
     /// Policy lag of the last iteration (mean).
@@ -325,6 +327,7 @@ fn write_status(
         iterations: learner.config().iterations,
         elapsed_s: learner.elapsed_s(),
         success_rate: get("success_rate"),
+        success_rate_at_default: get("success_rate_at_default"),
         mean_return: get("mean_return"),
         lag: get("lag_mean"),
         trajectories_per_s: get("trajectories_per_s"),

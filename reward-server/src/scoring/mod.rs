@@ -75,6 +75,9 @@ pub struct SemanticEvidence {
     pub bank_len: usize,
     /// The region has no affinity edge (undefined cost; never passes).
     pub degenerate: bool,
+    /// Whether the cost passes the default threshold, the bar of an empty bank (both
+    /// variants): a verdict on the region that does not depend on the bank's state.
+    pub pass_at_default: bool,
 }
 
 /// Why a candidate got its reward.
@@ -95,6 +98,10 @@ pub struct ScoreResult {
     pub reward: f32,
     /// Whether the rule accepted the candidate.
     pub success: bool,
+    /// Whether the rule would accept it with the semantic test at the default threshold
+    /// ([`SemanticEvidence::pass_at_default`]); learning curves use it because it does not
+    /// tighten as the banks fill.
+    pub success_at_default: bool,
     /// Why.
     pub evidence: Evidence,
 }
@@ -378,6 +385,10 @@ impl ScoringCore {
             geometric.as_ref().map(|g| g.pass),
             semantic.as_ref().map(|s| s.pass),
         );
+        let success_at_default = self.config.rule.combine(
+            geometric.as_ref().map(|g| g.pass),
+            semantic.as_ref().map(|s| s.pass_at_default),
+        );
         Ok(ScoreResult {
             reward: if success {
                 self.config.success_reward
@@ -385,6 +396,7 @@ impl ScoringCore {
                 self.config.failure_reward
             },
             success,
+            success_at_default,
             evidence: Evidence {
                 eligibility,
                 geometric,
@@ -437,6 +449,8 @@ impl ScoringCore {
             bank_rank,
             bank_len: entries.len(),
             degenerate: verdict.degenerate,
+            pass_at_default: !verdict.degenerate
+                && verdict.cost <= self.config.cut_cost.default_threshold,
         })
     }
 

@@ -84,9 +84,12 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig, dataset: Dataset) -> any
             r.get(c).map_or("-".to_string(), |v| format!("{v:.3}"))
         };
         eprintln!(
-            "success rate {} → {}; pseudo masks {}; {} it/s (last)",
+            "success rate {} → {} (at the default threshold {} → {}); pseudo masks {}; {} it/s \
+             (last)",
             f(first, "success_rate"),
             f(last, "success_rate"),
+            f(first, "success_rate_at_default"),
+            f(last, "success_rate_at_default"),
             f(last, "pseudo_masks"),
             f(last, "iter_per_s")
         );

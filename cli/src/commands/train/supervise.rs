@@ -343,8 +343,9 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
             bar.set_position(num(&s, "iteration").unwrap_or(0.0) as u64);
             let f = |k: &str, p: usize| num(&s, k).map_or("-".into(), |v| format!("{v:.p$}"));
             bar.set_message(format!(
-                "success {} reward {} lag {} traj/s {} actors {} pseudo {}",
+                "success {} ({} at τ₀) reward {} lag {} traj/s {} actors {} pseudo {}",
                 f("success_rate", 2),
+                f("success_rate_at_default", 2),
                 f("mean_return", 2),
                 f("lag", 1),
                 f("trajectories_per_s", 1),
@@ -488,12 +489,14 @@ fn summarise(
             .map_or("-".into(), |x| x.to_string())
     };
     println!(
-        "{} iterations in {:.0} s{}: success rate {} (last), pseudo masks {}, trajectories {}, \
-         tasks re-issued {}, duplicates dropped {}, actor restarts {restarts}",
+        "{} iterations in {:.0} s{}: success rate {} (last; {} at the default threshold), \
+         pseudo masks {}, trajectories {}, tasks re-issued {}, duplicates dropped {}, \
+         actor restarts {restarts}",
         n(&status, "iteration"),
         wall.as_secs_f64(),
         if interrupted { " (interrupted)" } else { "" },
         f(&status, "success_rate"),
+        f(&status, "success_rate_at_default"),
         n(&status, "pseudo_masks"),
         n(&status, "trajectories_received"),
         n(&status, "tasks_reissued"),
