@@ -2,7 +2,8 @@
 //! to one bridge — the learner on one host, two reward servers on another, an actor on each of
 //! two more — over gRPC between those addresses. Midway one actor host's link goes down for a
 //! few seconds and comes back; the run must complete with every accepted trajectory counted
-//! once. Needs root (CAP_NET_ADMIN); elsewhere the test says why and does nothing.
+//! once, and both actors must exit cleanly. Needs root (CAP_NET_ADMIN); elsewhere the test says
+//! why and does nothing.
 
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
@@ -155,19 +156,21 @@ fn a_run_across_namespace_hosts_survives_a_link_flap() {
         .sum();
     assert_eq!(st["trajectories_received"].as_u64().unwrap(), sampled);
     assert_eq!(metrics.lines().count(), 7);
-    // The actor that was never cut off finishes cleanly once the learner says the run is
-    // over. The flapped one may have been unreachable when the run ended (it then gives up
-    // after --give-up-after-s); it is stopped at the end of the test either way.
+    // Both actors finish cleanly: the learner waits (--finish-grace-s) until each actor it
+    // has seen has been told the run is over, so the flapped one, whose task was re-issued
+    // while it was cut off, hears it too instead of retrying a learner that has gone.
     let deadline = Instant::now() + Duration::from_secs(30);
-    let steady = &mut procs.0[3];
-    loop {
-        if let Some(st) = steady.try_wait().unwrap() {
-            let log = std::fs::read_to_string(logs.join("actor-1.log")).unwrap_or_default();
-            assert!(st.success(), "actor-1 failed:\n{log}");
-            break;
+    for (i, actor) in procs.0[2..4].iter_mut().enumerate() {
+        loop {
+            if let Some(st) = actor.try_wait().unwrap() {
+                let log = std::fs::read_to_string(logs.join(format!("actor-{i}.log")))
+                    .unwrap_or_default();
+                assert!(st.success(), "actor-{i} failed:\n{log}");
+                break;
+            }
+            assert!(Instant::now() < deadline, "actor-{i} did not exit");
+            std::thread::sleep(Duration::from_millis(50));
         }
-        assert!(Instant::now() < deadline, "actor-1 did not exit");
-        std::thread::sleep(Duration::from_millis(50));
     }
     if std::env::var_os("FOUNDOBJ_TEST_DEBUG").is_some() {
         eprintln!(

@@ -180,13 +180,23 @@ async fn tasks_deadlines_and_submissions() {
         "a duplicate reached the training loop"
     );
 
+    // The run ends: a submission is refused as such, and each actor seen counts as not told
+    // until NextTask has answered it `finished` (the learner waits for that before exiting).
     state.finish();
+    let seen = state.actors_not_told(Duration::from_secs(60));
+    assert!(seen >= 1);
+    let ack = submit(batch(id, 0, 2, vec![])).await;
+    assert!(
+        !ack.accepted && ack.reason.contains("run is over"),
+        "{ack:?}"
+    );
     let r = client
         .next_task(next("a", 1, 5000))
         .await
         .unwrap()
         .into_inner();
     assert!(matches!(r.result, Some(R::Finished(_))));
+    assert_eq!(state.actors_not_told(Duration::from_secs(60)), seen - 1);
 
     // The shared-memory envelope refuses garbage with INVALID_ARGUMENT.
     let reply =

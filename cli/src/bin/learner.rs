@@ -51,6 +51,10 @@ struct Args {
     /// Seconds an actor may hold a task before it is issued again.
     #[arg(long, default_value_t = 120.0)]
     task_deadline_s: f64,
+    /// When the run is complete, keep answering for up to this many seconds, until every
+    /// actor seen in that time has been told the run is over (so it exits cleanly).
+    #[arg(long, default_value_t = 30.0)]
+    finish_grace_s: f64,
     /// Largest gRPC message received or sent, bytes.
     #[arg(long, default_value_t = 256 << 20)]
     max_message_bytes: usize,
@@ -127,6 +131,7 @@ fn main() -> anyhow::Result<()> {
             resume: args.resume,
             task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
             actors_expected: args.actors_expected,
+            finish_grace: Duration::from_secs_f64(args.finish_grace_s.max(0.0)),
             grpc: GrpcOptions {
                 security,
                 max_message_bytes: args.max_message_bytes,

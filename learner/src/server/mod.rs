@@ -54,6 +54,10 @@ pub struct ServeOptions {
     pub task_deadline: Duration,
     /// Wait for this many actors to join before the first iteration.
     pub actors_expected: usize,
+    /// When the run is complete, keep answering for up to this long, until every actor seen
+    /// within it has been told the run is over (an actor busy with a rollout, or cut off for a
+    /// while, then exits cleanly instead of retrying a learner that has gone).
+    pub finish_grace: Duration,
     /// Security and size limits of the gRPC listeners.
     pub grpc: GrpcOptions,
 }
@@ -283,8 +287,23 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
         std::thread::sleep(Duration::from_millis(100));
     }
     let result = drive(&mut learner, &state, &rx, &stop);
-    // Tell the actors, give them a moment to hear it, then stop serving.
+    // Tell the actors, wait (a completed run only) until each has heard it, then stop serving.
     state.finish();
+    let finishing = Instant::now();
+    while result.is_ok()
+        && learner.done()
+        && !stop.load(Ordering::Acquire)
+        && finishing.elapsed() < options.finish_grace
+        && state.actors_not_told(options.finish_grace) > 0
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    if state.actors_not_told(options.finish_grace) > 0 && learner.done() {
+        tracing::warn!(
+            actors = state.actors_not_told(options.finish_grace),
+            "stopping before every actor heard that the run is over"
+        );
+    }
     std::thread::sleep(Duration::from_millis(300));
     let _ = shutdown_tx.send(true);
     for s in servers {

@@ -2,7 +2,7 @@
 //! [`LearnerState`] methods serve gRPC ([`GrpcLearner`]) and shared memory (one envelope per
 //! call, see [`LearnerState::handle_envelope`]).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -72,6 +72,8 @@ pub struct LearnerState {
     join: JoinInfo,
     completions: Mutex<std::sync::mpsc::Sender<Completed>>,
     actors: Mutex<HashMap<String, (u64, Instant)>>,
+    /// Actors NextTask has answered `finished`.
+    told_finished: Mutex<HashSet<String>>,
 }
 
 impl LearnerState {
@@ -95,6 +97,7 @@ impl LearnerState {
             join,
             completions: Mutex::new(completions),
             actors: Mutex::new(HashMap::new()),
+            told_finished: Mutex::new(HashSet::new()),
         }
     }
 
@@ -103,6 +106,17 @@ impl LearnerState {
         lock(&self.actors)
             .values()
             .filter(|(_, seen)| seen.elapsed() < window)
+            .count()
+    }
+
+    /// Actors seen within `window` that have not yet been told the run is over (the learner
+    /// waits for them before it exits, so that they stop cleanly instead of retrying a
+    /// learner that is gone).
+    pub fn actors_not_told(&self, window: Duration) -> usize {
+        let told = lock(&self.told_finished);
+        lock(&self.actors)
+            .iter()
+            .filter(|(id, (_, seen))| seen.elapsed() < window && !told.contains(*id))
             .count()
     }
 
@@ -152,6 +166,7 @@ impl LearnerState {
             tokio::pin!(notified);
             notified.as_mut().enable();
             if self.finished.load(Ordering::Acquire) {
+                lock(&self.told_finished).insert(r.actor_id.clone());
                 return pb::NextTaskResponse {
                     result: Some(R::Finished(pb::Empty {})),
                 };
@@ -183,6 +198,9 @@ impl LearnerState {
             }
         };
         self.seen(&batch.actor_id, batch.incarnation);
+        if self.finished.load(Ordering::Acquire) {
+            return refuse("the run is over".into());
+        }
         let task = match lock(&self.book).lookup(batch.task_id) {
             Lookup::Open(t) => t,
             Lookup::Duplicate => {
