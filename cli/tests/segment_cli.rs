@@ -183,6 +183,43 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
         assert!((0.0..=1.0).contains(&v), "{key} = {v}");
     }
 
+    // --with-ncut: every mask of `foundobj baseline ncut` is written, ranked above the
+    // agent's, and the agent's masks that remain duplicate none of them.
+    let with_ncut = tmp.path().join("pred-ncut");
+    foundobj(&[
+        "segment",
+        "--run",
+        s(&run_dir),
+        "--dataset",
+        s(&data),
+        "--out",
+        s(&with_ncut),
+        "--with-ncut",
+    ]);
+    let ncut = tmp.path().join("ncut");
+    foundobj(&["baseline", "ncut", "--dataset", s(&data), "--out", s(&ncut)]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(with_ncut.join("segment.json")).unwrap())
+            .unwrap();
+    for entry in report["scenes"].as_array().unwrap() {
+        let name = entry["scene"].as_str().unwrap();
+        let scene = dataset.load_scene(name).unwrap();
+        let masks = read_masks(&with_ncut, name, scene.num_points());
+        let baseline = read_masks(&ncut, name, scene.num_points());
+        assert!(!baseline.is_empty(), "{name}: NCut found nothing");
+        assert_eq!(
+            entry["ncut_candidates"].as_u64().unwrap(),
+            baseline.len() as u64
+        );
+        let (top, rest) = masks.split_at(baseline.len());
+        let mut top: Vec<&Vec<u32>> = top.iter().map(|(v, _)| v).collect();
+        let mut expected: Vec<&Vec<u32>> = baseline.iter().map(|(v, _)| v).collect();
+        top.sort();
+        expected.sort();
+        assert_eq!(top, expected, "{name}: the NCut masks rank first");
+        assert!(rest.iter().all(|(_, score)| *score < 100.0), "{name}");
+    }
+
     // With a reward server: trajectories stop on success, only accepted regions are masks,
     // scored by the reward's pseudo-label score (1 − cost for the semantic-only rule).
     let mut server = Command::new(env!("CARGO_BIN_EXE_reward-server"))

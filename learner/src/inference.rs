@@ -11,6 +11,11 @@
 //! ([`MaskScore`]) and deduplicated as the pseudo-label store does (NMS at IoU `nms_iou`, then
 //! inclusion `inclusion`, areas in voxels; [`crate::dedup`]).
 //!
+//! With [`SegmentOptions::with_ncut`] the scene's NCut masks (REFERENCE §5, label-free) join
+//! the candidates ranked above the agent's, exactly as the pseudo-label store combines them
+//! during training: the masks are then the NCut masks plus the agent's masks that no NCut mask
+//! duplicates — the training targets of the reference, made for a scene never trained on.
+//!
 //! Nothing here reads ground truth.
 
 use std::str::FromStr;
@@ -23,6 +28,7 @@ use foundobj_actor::{Candidate, PrepareConfig, PreparedScene, RewardScorer, Rewa
 use foundobj_core::Scene;
 use foundobj_core::baseline::AGNOSTIC_LABEL;
 use foundobj_core::eval::{PredInstance, ScenePred};
+use foundobj_core::ncut::ncut_masks;
 use foundobj_models::backbone::Backbone;
 use foundobj_models::device::DeviceSpec;
 use foundobj_models::policy::PolicyNet;
@@ -128,6 +134,11 @@ pub struct SegmentOptions {
     /// Only regions the scorer accepted are masks (with a reward server; trajectories then
     /// stop on success, as in training).
     pub accepted_only: bool,
+    /// Add the scene's NCut masks (the run's `[train.ncut]` settings), scored `ncut_score`
+    /// plus `10⁻⁶ ×` their voxels so that they rank first and by size. As in the pseudo-label
+    /// store, every NCut mask is kept and only agent masks that duplicate none of them stay.
+    /// Needs the scene's semantic features.
+    pub with_ncut: bool,
 }
 
 impl Default for SegmentOptions {
@@ -138,6 +149,7 @@ impl Default for SegmentOptions {
             seed: 0,
             every_step: false,
             accepted_only: false,
+            with_ncut: false,
         }
     }
 }
@@ -180,8 +192,11 @@ pub struct Segmentation {
     pub anchors: usize,
     /// Trajectories kept (one per anchor whose environment was large enough).
     pub trajectories: usize,
-    /// Masks before deduplication.
+    /// The agent's masks before deduplication.
     pub candidates: usize,
+    /// NCut masks of the scene (all of them are among `masks`; 0 without
+    /// [`SegmentOptions::with_ncut`]).
+    pub ncut_candidates: usize,
 }
 
 /// A trained agent loaded for inference.
@@ -340,25 +355,25 @@ impl Segmenter {
                 })
             })
             .collect();
-        let refs: Vec<MaskRef<'_>> = candidates
-            .iter()
-            .map(|m| MaskRef {
-                superpoints: &m.superpoints,
-                score: m.score,
-            })
-            .collect();
-        let keep = remove_duplications(
-            &refs,
-            &prepared.sp_voxels,
-            self.config.pseudo.nms_iou,
-            self.config.pseudo.inclusion,
-        );
         let count = candidates.len();
-        let mut masks: Vec<SegmentMask> = candidates
-            .into_iter()
-            .zip(keep)
-            .filter_map(|(m, k)| k.then_some(m))
-            .collect();
+        let mut masks = self.deduplicated(candidates, &[], sp_voxels);
+        let mut ncut_candidates = 0;
+        if options.with_ncut {
+            // As the pseudo-label store does: the agent's survivors are deduplicated once
+            // more together with the NCut masks (which outrank them), and every NCut mask is
+            // kept.
+            let ncut_score = self.config.pseudo.ncut_score;
+            let ncut: Vec<SegmentMask> = ncut_masks(scene, &self.config.ncut)?
+                .into_iter()
+                .map(|m| SegmentMask {
+                    score: ncut_score + f64::from(m.voxels) * 1e-6,
+                    superpoints: m.superpoints,
+                })
+                .collect();
+            ncut_candidates = ncut.len();
+            masks = self.deduplicated(masks, &ncut, sp_voxels);
+            masks.extend(ncut);
+        }
         masks.sort_by(|a, b| b.score.total_cmp(&a.score));
         tracing::debug!(
             scene = %scene.name,
@@ -374,7 +389,37 @@ impl Segmenter {
             anchors: anchors.len(),
             trajectories: sampled.trajectories.len(),
             candidates: count,
+            ncut_candidates,
         })
+    }
+
+    /// The masks of `masks` that survive the store's duplicate removal (NMS, then inclusion)
+    /// among themselves and `others` (which take part but are not returned).
+    fn deduplicated(
+        &self,
+        masks: Vec<SegmentMask>,
+        others: &[SegmentMask],
+        sp_voxels: &[u32],
+    ) -> Vec<SegmentMask> {
+        let refs: Vec<MaskRef<'_>> = masks
+            .iter()
+            .chain(others)
+            .map(|m| MaskRef {
+                superpoints: &m.superpoints,
+                score: m.score,
+            })
+            .collect();
+        let keep = remove_duplications(
+            &refs,
+            sp_voxels,
+            self.config.pseudo.nms_iou,
+            self.config.pseudo.inclusion,
+        );
+        masks
+            .into_iter()
+            .zip(keep)
+            .filter_map(|(m, k)| k.then_some(m))
+            .collect()
     }
 }
 

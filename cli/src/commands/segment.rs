@@ -64,6 +64,11 @@ pub struct Args {
     /// only its final one (without --reward).
     #[arg(long)]
     pub every_step: bool,
+    /// Add the scene's NCut masks (label-free, the run's NCut settings) ranked above the
+    /// agent's, and keep only agent masks that no NCut mask duplicates: the combination the
+    /// pseudo-label store makes on training scenes, made for any scene.
+    #[arg(long)]
+    pub with_ncut: bool,
     /// Ask these reward servers (comma-separated gRPC or shm:// addresses, serving the same
     /// dataset): trajectories stop on success as in training, and only accepted regions are
     /// masks (`--score reward` scores them with the reward's pseudo-label score).
@@ -82,6 +87,7 @@ struct Report {
     score: &'static str,
     best_of: usize,
     every_step: bool,
+    with_ncut: bool,
     reward: Vec<String>,
     scenes: Vec<SceneReport>,
     mean_seconds: f64,
@@ -96,6 +102,7 @@ struct SceneReport {
     anchors: usize,
     trajectories: usize,
     candidates: usize,
+    ncut_candidates: usize,
 }
 
 /// Runs the command.
@@ -135,6 +142,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         best_of: args.best_of,
         seed: args.seed,
         every_step: args.every_step,
+        with_ncut: args.with_ncut,
         accepted_only: !args.reward.is_empty(),
     };
     if score == MaskScore::Reward && args.reward.is_empty() {
@@ -200,6 +208,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             anchors: seg.anchors,
             trajectories: seg.trajectories,
             candidates: seg.candidates,
+            ncut_candidates: seg.ncut_candidates,
         });
     }
     let mean_seconds = reports.iter().map(|r| r.seconds).sum::<f64>() / reports.len() as f64;
@@ -214,6 +223,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         score: score.name(),
         best_of: args.best_of,
         every_step: args.every_step,
+        with_ncut: args.with_ncut,
         reward: args.reward,
         scenes: reports,
         mean_seconds,
