@@ -177,7 +177,14 @@ async fn main() -> anyhow::Result<()> {
     });
     let core = match &center_field {
         Some(path) => {
-            let device = args.cuda.map_or(tch::Device::Cpu, tch::Device::Cuda);
+            // Checked here: libtorch panics on a CUDA device it does not have.
+            let device = args
+                .cuda
+                .map_or(foundobj_models::device::DeviceSpec::Cpu, |i| {
+                    foundobj_models::device::DeviceSpec::Cuda(i)
+                })
+                .resolve()
+                .context("--cuda")?;
             let cf = foundobj_models::center_field::CenterField::load(path, device)
                 .with_context(|| format!("loading the centre field {}", path.display()))?;
             ScoringCore::with_center_field(config, cf)
