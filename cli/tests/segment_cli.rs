@@ -33,6 +33,31 @@ fn foundobj(args: &[&str]) -> Output {
     out
 }
 
+/// `foundobj segment --run RUN --dataset DATA --out OUT EXTRA…`.
+fn segment_args<'a>(
+    run: &'a Path,
+    data: &'a Path,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut args = vec![
+        "segment",
+        "--run",
+        s(run),
+        "--dataset",
+        s(data),
+        "--out",
+        s(out),
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// `OUT/segment.json`.
+fn segment_report(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("segment.json")).unwrap()).unwrap()
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -106,20 +131,10 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
     ]);
 
     let pred = tmp.path().join("pred");
-    let out = foundobj(&[
-        "segment",
-        "--run",
-        s(&run_dir),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&pred),
-        "--ply",
-    ]);
+    let out = foundobj(&segment_args(&run_dir, &data, &pred, &["--ply"]));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("s per scene"), "{stdout}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(pred.join("segment.json")).unwrap()).unwrap();
+    let report = segment_report(&pred);
     assert_eq!(report["checkpoint_iteration"], 2);
     let scenes = report["scenes"].as_array().unwrap();
     assert_eq!(scenes.len(), 2);
@@ -186,21 +201,10 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
     // --with-ncut: every mask of `foundobj baseline ncut` is written, ranked above the
     // agent's, and the agent's masks that remain duplicate none of them.
     let with_ncut = tmp.path().join("pred-ncut");
-    foundobj(&[
-        "segment",
-        "--run",
-        s(&run_dir),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&with_ncut),
-        "--with-ncut",
-    ]);
+    foundobj(&segment_args(&run_dir, &data, &with_ncut, &["--with-ncut"]));
     let ncut = tmp.path().join("ncut");
     foundobj(&["baseline", "ncut", "--dataset", s(&data), "--out", s(&ncut)]);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(with_ncut.join("segment.json")).unwrap())
-            .unwrap();
+    let report = segment_report(&with_ncut);
     for entry in report["scenes"].as_array().unwrap() {
         let name = entry["scene"].as_str().unwrap();
         let scene = dataset.load_scene(name).unwrap();
@@ -240,21 +244,12 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
         .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
         .to_string();
     let rewarded = tmp.path().join("rewarded");
-    let out = run(&[
-        "segment",
-        "--run",
-        s(&run_dir),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&rewarded),
-        "--reward",
-        &address,
-        "--score",
-        "reward",
-        "--best-of",
-        "4",
-    ]);
+    let out = run(&segment_args(
+        &run_dir,
+        &data,
+        &rewarded,
+        &["--reward", &address, "--score", "reward", "--best-of", "4"],
+    ));
     kill(Pid::from_raw(server.id() as i32), Signal::SIGTERM).unwrap();
     server.wait().unwrap();
     assert!(
@@ -273,31 +268,18 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
     }
     assert!(accepted > 0, "the reward server accepted no region");
     // The reward score without a reward server is refused.
-    let out = run(&[
-        "segment",
-        "--run",
-        s(&run_dir),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&rewarded),
-        "--score",
-        "reward",
-    ]);
+    let out = run(&segment_args(
+        &run_dir,
+        &data,
+        &rewarded,
+        &["--score", "reward"],
+    ));
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--reward"));
 
     // A folder that is not a run.
     let nowhere = tmp.path().join("nowhere");
-    let out = run(&[
-        "segment",
-        "--run",
-        s(&nowhere),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&pred),
-    ]);
+    let out = run(&segment_args(&nowhere, &data, &pred, &[]));
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("config.toml"), "{stderr}");
@@ -305,15 +287,7 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
     let bare = tmp.path().join("bare");
     std::fs::create_dir_all(&bare).unwrap();
     std::fs::copy(run_dir.join("config.toml"), bare.join("config.toml")).unwrap();
-    let out = run(&[
-        "segment",
-        "--run",
-        s(&bare),
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&pred),
-    ]);
+    let out = run(&segment_args(&bare, &data, &pred, &[]));
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("no checkpoint"), "{stderr}");
@@ -322,17 +296,12 @@ fn segments_a_trained_run_and_refuses_missing_ones() {
         "nothing is created in the run"
     );
     // An unknown scene.
-    let out = run(&[
-        "segment",
-        "--run",
-        s(&run_dir),
-        "--dataset",
-        s(&data),
-        "--scenes",
-        "scene0000_00,nope",
-        "--out",
-        s(&pred),
-    ]);
+    let out = run(&segment_args(
+        &run_dir,
+        &data,
+        &pred,
+        &["--scenes", "scene0000_00,nope"],
+    ));
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scene \"nope\""));
 }
