@@ -6,7 +6,10 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
+
+mod common;
+use common::{QUICK_CONFIG, foundobj, run, s, tiny_dataset};
 
 use foundobj_actor::PrepareConfig;
 use foundobj_actor::PreparedScene;
@@ -15,23 +18,6 @@ use foundobj_core::dataset::Dataset;
 use foundobj_learner::dedup::{MaskRef, remove_duplications};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn foundobj(args: &[&str]) -> Output {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "foundobj {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// `foundobj segment --run RUN --dataset DATA --out OUT EXTRA…`.
 fn segment_args<'a>(
@@ -58,20 +44,6 @@ fn segment_report(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("segment.json")).unwrap()).unwrap()
 }
 
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-const CONFIG: &str = r#"
-[train]
-scenes_per_batch = 2
-checkpoint_every = 2
-
-[train.rollout]
-trajectories = 12
-min_kept = 4
-"#;
-
 /// The masks of one scene's prediction file, as vertex lists, with their scores.
 fn read_masks(pred: &Path, scene: &str, vertices: usize) -> Vec<(Vec<u32>, f64)> {
     let index = std::fs::read_to_string(pred.join(format!("{scene}.txt"))).unwrap();
@@ -97,23 +69,9 @@ fn read_masks(pred: &Path, scene: &str, vertices: usize) -> Vec<(Vec<u32>, f64)>
 #[test]
 fn segments_a_trained_run_and_refuses_missing_ones() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    foundobj(&[
-        "synth",
-        "scenes",
-        "--out",
-        s(&data),
-        "--scenes",
-        "2",
-        "--seed",
-        "3",
-        "--min-points",
-        "12000",
-        "--max-points",
-        "16000",
-    ]);
+    let data = tiny_dataset(tmp.path(), 2, 3);
     let config = tmp.path().join("quick.toml");
-    std::fs::write(&config, CONFIG).unwrap();
+    std::fs::write(&config, QUICK_CONFIG).unwrap();
     let run_dir = tmp.path().join("run");
     foundobj(&[
         "train",

@@ -3,35 +3,9 @@
 //! and exporting the pseudo masks so that `foundobj eval` reproduces the run's own AP.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn foundobj(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "foundobj {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// A quick configuration: small batches, few trajectories, an evaluation after iteration 1.
-const CONFIG: &str = r#"
-[train]
-scenes_per_batch = 2
-checkpoint_every = 2
-
-[train.rollout]
-trajectories = 12
-min_kept = 4
-"#;
+mod common;
+use common::{QUICK_CONFIG, foundobj, run, s, tiny_dataset};
 
 fn pseudo_files(run: &Path) -> Vec<(String, String)> {
     let mut files: Vec<(String, String)> = std::fs::read_dir(run.join("pseudo"))
@@ -52,21 +26,7 @@ fn pseudo_files(run: &Path) -> Vec<(String, String)> {
 #[test]
 fn label_free_resumable_and_exportable() {
     let tmp = tempfile::tempdir().unwrap();
-    let with_gt = tmp.path().join("with_gt");
-    foundobj(&[
-        "synth",
-        "scenes",
-        "--out",
-        s(&with_gt),
-        "--scenes",
-        "2",
-        "--seed",
-        "3",
-        "--min-points",
-        "12000",
-        "--max-points",
-        "16000",
-    ]);
+    let with_gt = tiny_dataset(tmp.path(), 2, 3);
     // The same dataset without ground truth.
     let without_gt = tmp.path().join("without_gt");
     std::fs::create_dir_all(without_gt.join("scenes")).unwrap();
@@ -81,7 +41,7 @@ fn label_free_resumable_and_exportable() {
     }
     assert!(with_gt.join("gt").is_dir() && !without_gt.join("gt").exists());
     let config = tmp.path().join("quick.toml");
-    std::fs::write(&config, CONFIG).unwrap();
+    std::fs::write(&config, QUICK_CONFIG).unwrap();
 
     let run_a = tmp.path().join("run_a");
     let run_b = tmp.path().join("run_b");
@@ -163,17 +123,14 @@ fn label_free_resumable_and_exportable() {
     let state = std::fs::read_to_string(run_b.join("checkpoints/state.json")).unwrap();
     assert!(state.contains("\"iteration\": 5"), "{state}");
     // A second run into the same folder without --resume is refused.
-    let again = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--single-process",
-            "--dataset",
-            s(&with_gt),
-            "--out",
-            s(&run_a),
-        ])
-        .output()
-        .unwrap();
+    let again = run(&[
+        "train",
+        "--single-process",
+        "--dataset",
+        s(&with_gt),
+        "--out",
+        s(&run_a),
+    ]);
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
 

@@ -2,13 +2,43 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Command, Output, Stdio};
 
 use serde_json::Value;
 
 /// A path as `&str` (the tests' paths are UTF-8).
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// A quick single-process training configuration: 2 scenes per batch, 12 trajectories.
+pub const QUICK_CONFIG: &str = r#"
+[train]
+scenes_per_batch = 2
+checkpoint_every = 2
+
+[train.rollout]
+trajectories = 12
+min_kept = 4
+"#;
+
+/// `foundobj ARGS`, whatever its exit status.
+pub fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `foundobj ARGS`, which must succeed.
+pub fn foundobj(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "foundobj {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
 }
 
 /// `foundobj synth scenes` of `scenes` small rooms (12–16 k points) with `seed` at `dir/ds`.
