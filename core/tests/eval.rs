@@ -459,6 +459,15 @@ fn prediction_files_parse_like_scannet() {
     let r = run(&t).unwrap();
     // One TP (p 1, r 1/2) and one hard FN: widths [1/4, 1/4] -> AP 1/2.
     assert_eq!((r.ap, r.ap50, r.ap25), (0.5, 0.5, 0.5));
+    // Scoped to the predicted scenes, s1 is left out and s0 alone is perfect.
+    let scoped = foundobj_core::eval::evaluate_dirs_scoped(
+        &t.path().join("gt"),
+        &t.path().join("pred"),
+        EvalMode::PerClass,
+        foundobj_core::eval::GtScope::Predicted,
+    )
+    .unwrap();
+    assert_eq!((scoped.ap, scoped.ap50, scoped.ap25), (1.0, 1.0, 1.0));
 }
 
 #[test]

@@ -4,13 +4,13 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use foundobj_core::eval::{CLASS_LABELS, EvalMode, EvalResult, evaluate_dirs};
+use foundobj_core::eval::{CLASS_LABELS, EvalMode, EvalResult, GtScope, evaluate_dirs_scoped};
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
 #[command(after_help = "\
 Every GT scene is evaluated; a GT scene without a prediction file counts as a scene without \
-predictions, a prediction file without a GT file is an error. AP is the mean over IoU \
+predictions (--predicted-only: is left out), a prediction file without a GT file is an error. AP is the mean over IoU \
 0.50, 0.55, ..., 0.90; AP50 and AP25 are at IoU 0.5 and 0.25.")]
 pub struct Args {
     /// Folder of ground-truth files `<scene>.txt`: one `nyu40_label*1000+instance` per vertex
@@ -30,6 +30,10 @@ pub struct Args {
     /// "ap25"}}` with --per-class) instead of the table; classes without GT are null.
     #[arg(long)]
     pub json: bool,
+    /// Evaluate only the GT scenes that have a prediction file, e.g. the predictions of a
+    /// held-out split (`foundobj segment --split val`) against a dataset's whole `gt/`.
+    #[arg(long)]
+    pub predicted_only: bool,
 }
 
 /// Runs the command.
@@ -39,7 +43,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         EvalMode::ClassAgnostic
     };
-    let result = evaluate_dirs(&args.gt, &args.pred, mode).with_context(|| {
+    let scope = if args.predicted_only {
+        GtScope::Predicted
+    } else {
+        GtScope::All
+    };
+    let result = evaluate_dirs_scoped(&args.gt, &args.pred, mode, scope).with_context(|| {
         format!(
             "evaluating {} against {}",
             args.pred.display(),

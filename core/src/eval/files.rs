@@ -41,7 +41,28 @@ pub struct EvalScene {
 
 /// Reads every scene of `gt_dir` with its predictions from `pred_dir` and evaluates them.
 pub fn evaluate_dirs(gt_dir: &Path, pred_dir: &Path, mode: EvalMode) -> Result<EvalResult> {
-    let scenes = read_prediction_dir(gt_dir, pred_dir)?;
+    evaluate_dirs_scoped(gt_dir, pred_dir, mode, GtScope::All)
+}
+
+/// Which GT scenes an evaluation covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GtScope {
+    /// Every scene of the GT folder (one without a prediction file has no predictions): the
+    /// benchmark's rule.
+    All,
+    /// Only the GT scenes that have a prediction file (e.g. a held-out split's predictions
+    /// against a dataset's whole `gt/`).
+    Predicted,
+}
+
+/// [`evaluate_dirs`] over the GT scenes `scope` names.
+pub fn evaluate_dirs_scoped(
+    gt_dir: &Path,
+    pred_dir: &Path,
+    mode: EvalMode,
+    scope: GtScope,
+) -> Result<EvalResult> {
+    let scenes = read_prediction_dir_scoped(gt_dir, pred_dir, scope)?;
     let refs: Vec<(String, &[u32], &ScenePred)> = scenes
         .iter()
         .map(|s| (s.name.clone(), s.gt.as_slice(), &s.pred))
@@ -52,6 +73,15 @@ pub fn evaluate_dirs(gt_dir: &Path, pred_dir: &Path, mode: EvalMode) -> Result<E
 /// Reads every `gt_dir/<scene>.txt` and the predictions `pred_dir/<scene>.txt` of each, in
 /// scene-name order (see the module documentation for missing files).
 pub fn read_prediction_dir(gt_dir: &Path, pred_dir: &Path) -> Result<Vec<EvalScene>> {
+    read_prediction_dir_scoped(gt_dir, pred_dir, GtScope::All)
+}
+
+/// [`read_prediction_dir`] over the GT scenes `scope` names.
+pub fn read_prediction_dir_scoped(
+    gt_dir: &Path,
+    pred_dir: &Path,
+    scope: GtScope,
+) -> Result<Vec<EvalScene>> {
     let gt_scenes = list_txt(gt_dir)?;
     if gt_scenes.is_empty() {
         return Err(Error::invalid(format!(
@@ -78,6 +108,10 @@ pub fn read_prediction_dir(gt_dir: &Path, pred_dir: &Path) -> Result<Vec<EvalSce
             )));
         }
     }
+    let gt_scenes = match scope {
+        GtScope::All => gt_scenes,
+        GtScope::Predicted => pred_scenes.clone(),
+    };
     gt_scenes
         .par_iter()
         .map(|name| {

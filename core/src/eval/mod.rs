@@ -25,7 +25,10 @@ mod protocol;
 
 use std::collections::BTreeMap;
 
-pub use files::{EvalScene, evaluate_dirs, read_prediction_dir, read_prediction_file};
+pub use files::{
+    EvalScene, GtScope, evaluate_dirs, evaluate_dirs_scoped, read_prediction_dir,
+    read_prediction_dir_scoped, read_prediction_file,
+};
 pub use protocol::evaluate;
 
 pub use crate::gt::{VALID_CLASS_IDS, VALID_CLASS_NAMES as CLASS_LABELS};
