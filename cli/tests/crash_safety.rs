@@ -54,6 +54,26 @@ fn recover(ds: &Path, run: &Path, cfg: &Path) {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(iterations(run), ["1", "2", "3", "4"]);
+    // The final checkpoint records exactly the store's agent masks, none from a later
+    // iteration (a resume puts this record back).
+    let state = json(&run.join("checkpoints/state.json")).unwrap();
+    let recorded = state["pseudo"].as_object().unwrap();
+    let mut on_disk = 0;
+    for entry in std::fs::read_dir(run.join("pseudo")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let file = json(&path).unwrap();
+            let scene = file["scene"].as_str().unwrap();
+            assert_eq!(recorded[scene], file["masks"], "{scene}");
+            on_disk += 1;
+        }
+    }
+    assert_eq!(recorded.len(), on_disk);
+    for masks in recorded.values() {
+        for m in masks.as_array().unwrap() {
+            assert!(m["iteration"].as_u64().unwrap() <= 4);
+        }
+    }
     let export = Command::new(env!("CARGO_BIN_EXE_foundobj"))
         .args([
             "export",

@@ -1,15 +1,17 @@
 //! Checkpoints: the weights of the backbone and the policies (safetensors) plus a small JSON
-//! state (iteration, elapsed time, the reward banks), committed atomically: the weights go to
+//! state (iteration, elapsed time, the reward banks, the pseudo-label store's agent masks),
+//! committed atomically: the weights go to
 //! a new file, then `state.json` (which names it) is replaced, then older weight files are
 //! removed. A kill at any moment leaves a `state.json` whose weight file exists.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 
 use crate::error::{LearnerError, Result};
-use crate::pseudo::write_atomic;
+use crate::pseudo::{PseudoMask, write_atomic};
 
 /// What `state.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,6 +24,10 @@ pub struct CheckpointState {
     pub weights: String,
     /// The reward scorer's banks (opaque JSON), when it keeps any.
     pub banks: Option<String>,
+    /// The pseudo-label store's agent masks per scene at this iteration, so that a resumed
+    /// run drops the masks of the iterations it redoes (absent in older checkpoints).
+    #[serde(default)]
+    pub pseudo: Option<BTreeMap<String, Vec<PseudoMask>>>,
 }
 
 /// The checkpoint folder of a run.

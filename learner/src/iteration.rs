@@ -196,14 +196,14 @@ impl<'a> Learner<'a> {
                 }
                 committed
             };
-        let (iteration, elapsed_s) = if resume {
+        let (iteration, elapsed_s, pseudo) = if resume {
             let state = checkpoints.load(&mut vars)?;
             if let (Some(b), Some(snapshot)) = (banks, &state.banks) {
                 b.restore(snapshot)?;
             }
-            (state.iteration, state.elapsed_s)
+            (state.iteration, state.elapsed_s, state.pseudo)
         } else {
-            (0, 0.0)
+            (0, 0.0, None)
         };
         let optimiser = nn::AdamW {
             wd: config.ppo.weight_decay,
@@ -211,6 +211,10 @@ impl<'a> Learner<'a> {
         }
         .build(&vars, config.ppo.learning_rate)?;
         let mut store = PseudoStore::open(&run.pseudo(), config.pseudo)?;
+        if let Some(masks) = pseudo {
+            // The masks committed after the checkpoint belong to iterations that are redone.
+            store.restore(masks)?;
+        }
         if config.pseudo.ncut_dedup {
             for scene in &scenes {
                 if store.ncut_masks(&scene.name).is_none() && scene.sp_feature.is_some() {
@@ -527,6 +531,7 @@ impl<'a> Learner<'a> {
                 elapsed_s: self.elapsed_s,
                 weights: String::new(),
                 banks,
+                pseudo: Some(self.store.agent_masks().clone()),
             },
         )
     }

@@ -136,6 +136,31 @@ impl PseudoStore {
         (all, semantic)
     }
 
+    /// Every scene's agent masks (what a checkpoint records).
+    pub fn agent_masks(&self) -> &BTreeMap<String, Vec<PseudoMask>> {
+        &self.agent
+    }
+
+    /// Puts the agent masks back to `masks` (a checkpoint's record): scene files that differ
+    /// are rewritten atomically, those of scenes without masks in `masks` are removed. The
+    /// NCut masks are untouched. Interrupted, it leaves every file whole, and running it again
+    /// completes it.
+    pub fn restore(&mut self, masks: BTreeMap<String, Vec<PseudoMask>>) -> Result<()> {
+        for (scene, stored) in &masks {
+            if self.agent.get(scene) != Some(stored) {
+                write_scene(&self.dir, scene, stored)?;
+            }
+        }
+        for scene in self.agent.keys() {
+            if !masks.contains_key(scene) {
+                let path = scene_path(&self.dir, scene);
+                std::fs::remove_file(&path).map_err(|e| LearnerError::io(&path, e))?;
+            }
+        }
+        self.agent = masks;
+        Ok(())
+    }
+
     /// Stores the NCut masks of `scene` (written atomically).
     pub fn set_ncut(&mut self, scene: &str, masks: Vec<PseudoMask>) -> Result<()> {
         write_scene(&self.dir.join("ncut"), scene, &masks)?;
@@ -391,5 +416,37 @@ mod tests {
         assert_eq!(store.masks("t")[0].superpoints, vec![0, 1, 2, 3]);
         let bad = store.update("s", vec![mask(&[25], 1.0, true)], &voxels);
         assert!(bad.unwrap_err().to_string().contains("superpoint 25"));
+    }
+
+    #[test]
+    fn restore_puts_a_checkpoints_masks_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let voxels = vec![10u32; 20];
+        let mut store = PseudoStore::open(dir.path(), PseudoConfig::default()).unwrap();
+        store
+            .set_ncut("a", vec![mask(&[9, 10], 0.0, true)])
+            .unwrap();
+        store
+            .update("a", vec![mask(&[0, 1], 0.5, false)], &voxels)
+            .unwrap();
+        let checkpoint = store.agent_masks().clone();
+        // Iterations after the checkpoint: another mask in a, a first one in b.
+        store
+            .update("a", vec![mask(&[4, 5], 0.9, false)], &voxels)
+            .unwrap();
+        store
+            .update("b", vec![mask(&[2, 3], 0.9, false)], &voxels)
+            .unwrap();
+        assert_eq!(store.counts().0, 3);
+        store.restore(checkpoint.clone()).unwrap();
+        assert_eq!(store.agent_masks(), &checkpoint);
+        let reopened = PseudoStore::open(dir.path(), PseudoConfig::default()).unwrap();
+        assert_eq!(reopened.agent_masks(), &checkpoint);
+        assert!(!dir.path().join("b.json").exists());
+        assert_eq!(
+            reopened.ncut_masks("a").unwrap().len(),
+            1,
+            "NCut masks stay"
+        );
     }
 }
