@@ -115,6 +115,26 @@ fn draw(
     title: &str,
     series: &[(&str, Vec<(f64, f64)>)],
 ) -> std::result::Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    draw_lines(&root, title, "iteration", series)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Draws `series` (name, points) as lines with a legend into `area`, titled `title`, the x
+/// axis described as `x_desc`; the axes span the points. Without a font (see the module
+/// documentation) the lines are drawn without text. Other figures (`foundobj bench quality`)
+/// draw their panels with it.
+pub fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_desc: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+) -> std::result::Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
     let text = font_available();
     let all = series.iter().flat_map(|(_, p)| p.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -124,14 +144,15 @@ fn draw(
         y0 = y0.min(y);
         y1 = y1.max(y);
     }
+    if x1 < x0 {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
     let pad = ((y1 - y0) * 0.05).max(1e-6);
     let (y0, y1) = (y0 - pad, y1 + pad);
-    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut builder = ChartBuilder::on(&root);
+    let mut builder = ChartBuilder::on(area);
     builder.margin(15);
     if text {
         builder
@@ -143,7 +164,7 @@ fn draw(
     if text {
         chart
             .configure_mesh()
-            .x_desc("iteration")
+            .x_desc(x_desc)
             .label_style(("sans-serif", 14))
             .draw()?;
     } else {
@@ -170,7 +191,7 @@ fn draw(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         }
     }
-    if text {
+    if text && !series.is_empty() {
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.8))
@@ -178,7 +199,6 @@ fn draw(
             .label_font(("sans-serif", 14))
             .draw()?;
     }
-    root.present()?;
     Ok(())
 }
 

@@ -1,6 +1,6 @@
 //! `foundobj bench`: whole-system figures. `bench reward` measures the round trip to a
 //! running reward server over one transport; `bench load` ([`load`]) is the reward server's
-//! load test.
+//! load test; `bench quality` ([`super::bench_quality`]) is the segmentation-quality table.
 
 mod load;
 
@@ -27,6 +27,10 @@ pub enum Command {
     /// Load test of a reward server started here: concurrent gRPC and shared-memory clients
     /// with valid and invalid requests; latency, status codes by kind, resident memory.
     Load(load::LoadArgs),
+    /// The segmentation-quality table: superpoints, NCut, the full method and its ablations
+    /// on the same train and held-out scenes (report.md, report.json, PR and training curves,
+    /// rendered scenes).
+    Quality(super::bench_quality::QualityArgs),
 }
 
 /// Which transport to measure.
@@ -113,6 +117,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Reward(args) => reward(args),
         Command::Rollout(args) => super::bench_rollout::run(args),
         Command::Load(args) => load::run(args),
+        Command::Quality(args) => super::bench_quality::run(args),
     }
 }
 

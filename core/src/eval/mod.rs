@@ -26,7 +26,7 @@ mod protocol;
 use std::collections::BTreeMap;
 
 pub use files::{EvalScene, evaluate_dirs, read_prediction_dir, read_prediction_file};
-pub use protocol::evaluate;
+pub use protocol::{evaluate, precision_recall};
 
 pub use crate::gt::{VALID_CLASS_IDS, VALID_CLASS_NAMES as CLASS_LABELS};
 
@@ -89,6 +89,17 @@ pub struct ClassAp {
     pub ap50: f64,
     /// AP at IoU 0.25.
     pub ap25: f64,
+}
+
+/// One point of a precision-recall curve ([`precision_recall`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PrPoint {
+    /// The score threshold: the examples scoring at least this count as positive.
+    pub score: f64,
+    /// True positives over positives at this threshold.
+    pub precision: f64,
+    /// True positives over GT instances at this threshold.
+    pub recall: f64,
 }
 
 /// The result of an evaluation. Serialises with serde (NaN becomes `null` in JSON).

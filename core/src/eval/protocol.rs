@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 
 use super::{
-    CLASS_LABELS, ClassAp, EvalMode, EvalResult, IOU_THRESHOLDS, MIN_REGION_SIZE, ScenePred,
-    VALID_CLASS_IDS, class_index,
+    CLASS_LABELS, ClassAp, EvalMode, EvalResult, IOU_THRESHOLDS, MIN_REGION_SIZE, PrPoint,
+    ScenePred, VALID_CLASS_IDS, class_index,
 };
 use crate::{Error, Result};
 
@@ -80,6 +80,29 @@ pub(super) fn evaluate_named(
         .map(|(name, gt, pred)| assign_scene(name, gt, pred, mode))
         .collect::<Result<_>>()?;
     Ok(summarise(&matches, mode))
+}
+
+/// The class-agnostic precision-recall curve at IoU threshold `iou_threshold` (0.5 for the
+/// curve behind AP50): one point per unique prediction score, in ascending score order, as
+/// [`evaluate`] integrates it (the closing `(recall 0, precision 1)` point is not included).
+/// Empty when no scene has GT or no prediction is evaluated. Errors as [`evaluate`].
+pub fn precision_recall(
+    scenes: &[(&[u32], &ScenePred)],
+    iou_threshold: f64,
+) -> Result<Vec<PrPoint>> {
+    let matches: Vec<SceneMatches> = scenes
+        .par_iter()
+        .enumerate()
+        .map(|(i, (gt, pred))| {
+            assign_scene(&format!("scene #{i}"), gt, pred, EvalMode::ClassAgnostic)
+        })
+        .collect::<Result<_>>()?;
+    let curve = collect_curve(&matches, 0, iou_threshold);
+    Ok(if curve.has_gt && curve.has_pred {
+        curve_points(&curve)
+    } else {
+        Vec::new()
+    })
 }
 
 /// `LABEL_CLASS[l]` is the class index of NYU40 label `l` (labels above 40 are never valid).
@@ -350,31 +373,9 @@ fn class_ap(curve: &ClassCurve) -> f64 {
     if !curve.has_pred {
         return 0.0;
     }
-    let mut examples = curve.examples.clone();
-    examples.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let n = examples.len() as u64;
-    // cumsum[i] = true positives among examples[..i]
-    let mut cumsum = Vec::with_capacity(examples.len() + 1);
-    cumsum.push(0u64);
-    for &(_, t) in &examples {
-        cumsum.push(cumsum[cumsum.len() - 1] + u64::from(t));
-    }
-    let total_tp = cumsum[examples.len()];
-    let mut precision = Vec::new();
-    let mut recall = Vec::new();
-    // Unique thresholds by first index: the sums depend only on which examples score at least
-    // the threshold, so the order of tied scores does not matter.
-    for i in 0..examples.len() {
-        if i > 0 && examples[i].0 == examples[i - 1].0 {
-            continue;
-        }
-        let below = cumsum[i];
-        let tp = total_tp - below;
-        let fp = n - i as u64 - tp;
-        let fn_ = below + curve.hard_false_negatives;
-        precision.push(tp as f64 / (tp + fp) as f64);
-        recall.push(tp as f64 / (tp + fn_) as f64);
-    }
+    let points = curve_points(curve);
+    let mut precision: Vec<f64> = points.iter().map(|p| p.precision).collect();
+    let mut recall: Vec<f64> = points.iter().map(|p| p.recall).collect();
     precision.push(1.0);
     recall.push(0.0);
     // recall_for_conv = [r0, r0, r1, …, r_last, 0]; step widths = convolve(.., [-0.5, 0, 0.5]).
@@ -387,6 +388,39 @@ fn class_ap(curve: &ClassCurve) -> f64 {
         .zip(padded.windows(3))
         .map(|(p, w)| p * (0.5 * w[0] + -0.5 * w[2]))
         .sum()
+}
+
+/// The precision and recall of `curve` at every unique score, ascending (ScanNet's
+/// `evaluate_matches` curve before its closing point).
+fn curve_points(curve: &ClassCurve) -> Vec<PrPoint> {
+    let mut examples = curve.examples.clone();
+    examples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = examples.len() as u64;
+    // cumsum[i] = true positives among examples[..i]
+    let mut cumsum = Vec::with_capacity(examples.len() + 1);
+    cumsum.push(0u64);
+    for &(_, t) in &examples {
+        cumsum.push(cumsum[cumsum.len() - 1] + u64::from(t));
+    }
+    let total_tp = cumsum[examples.len()];
+    let mut points = Vec::with_capacity(examples.len());
+    // Unique thresholds by first index: the sums depend only on which examples score at least
+    // the threshold, so the order of tied scores does not matter.
+    for i in 0..examples.len() {
+        if i > 0 && examples[i].0 == examples[i - 1].0 {
+            continue;
+        }
+        let below = cumsum[i];
+        let tp = total_tp - below;
+        let fp = n - i as u64 - tp;
+        let fn_ = below + curve.hard_false_negatives;
+        points.push(PrPoint {
+            score: examples[i].0,
+            precision: tp as f64 / (tp + fp) as f64,
+            recall: tp as f64 / (tp + fn_) as f64,
+        });
+    }
+    points
 }
 
 #[cfg(test)]
@@ -424,6 +458,64 @@ mod tests {
             has_pred: true,
         };
         assert_eq!(class_ap(&curve), 0.0);
+    }
+
+    #[test]
+    fn pr_points_of_the_hand_computed_curve() {
+        // As below: thresholds 0.1 → (2/3, 2/3), 0.5 → (1, 2/3), 0.9 → (1, 1/3).
+        let curve = ClassCurve {
+            examples: vec![(0.9, true), (0.1, false), (0.5, true)],
+            hard_false_negatives: 1,
+            has_gt: true,
+            has_pred: true,
+        };
+        let points = curve_points(&curve);
+        let got: Vec<(f64, f64, f64)> = points
+            .iter()
+            .map(|p| (p.score, p.precision, p.recall))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (0.1, 2.0 / 3.0, 2.0 / 3.0),
+                (0.5, 1.0, 2.0 / 3.0),
+                (0.9, 1.0, 1.0 / 3.0)
+            ]
+        );
+    }
+
+    #[test]
+    fn pr_curve_of_scenes_ranks_masks_by_score() {
+        // One GT instance of 200 vertices (label 5) and 200 void vertices; a mask equal to the
+        // GT scored 0.9 and one scored 0.2 that is half on the GT (IoU 1/3), half on void.
+        let mut gt = vec![5001u32; 200];
+        gt.extend(vec![0u32; 200]);
+        let hit = crate::eval::PredInstance {
+            vertices: (0..200).collect(),
+            label: 1,
+            score: 0.9,
+        };
+        let miss = crate::eval::PredInstance {
+            vertices: (100..300).collect(),
+            label: 1,
+            score: 0.2,
+        };
+        let pred = ScenePred {
+            instances: vec![hit, miss],
+        };
+        let points = precision_recall(&[(&gt, &pred)], 0.5).unwrap();
+        // 0.2: TP + FP (a void share of 0.5 ≤ 0.5 does not excuse it) → p 1/2, r 1;
+        // 0.9: p 1, r 1.
+        let got: Vec<(f64, f64, f64)> = points
+            .iter()
+            .map(|p| (p.score, p.precision, p.recall))
+            .collect();
+        assert_eq!(got, vec![(0.2, 0.5, 1.0), (0.9, 1.0, 1.0)]);
+        assert!(
+            precision_recall(&[(&gt, &ScenePred::default())], 0.5)
+                .unwrap()
+                .is_empty()
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! `metrics.csv`, `plots/`, `status.json` and, when the dataset has `gt/`, `eval.json` with the
 //! AP of the pseudo masks; a supervised run adds `logs/`, `processes.json` and `summary.json`.
 
-mod single;
+pub mod single;
 mod supervise;
 
 use std::path::{Path, PathBuf};
@@ -126,7 +126,7 @@ impl RunConfig {
 
 /// The reward section's default: the reference's scoring with the semantic-only rule (the
 /// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
-fn default_reward() -> ScoringConfig {
+pub fn default_reward() -> ScoringConfig {
     ScoringConfig {
         rule: RewardRule::SemanticOnly,
         ..ScoringConfig::default()
@@ -148,6 +148,20 @@ fn read_toml(path: &Path) -> anyhow::Result<ConfigFile> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     toml::from_str(&text).with_context(|| format!("{}: invalid configuration", path.display()))
+}
+
+/// The configuration of a run over `dataset` that `file` (a `--config` TOML file, its
+/// dataset ignored) describes, `foundobj train`'s defaults for what it leaves out.
+pub fn config_from_file(dataset: &Path, file: Option<&Path>) -> anyhow::Result<RunConfig> {
+    let (train, reward) = match file.map(read_toml).transpose()? {
+        Some(f) => (f.train, f.reward),
+        None => (None, None),
+    };
+    Ok(RunConfig {
+        dataset: dataset.to_path_buf(),
+        train: train.unwrap_or_default(),
+        reward: reward.unwrap_or_else(default_reward),
+    })
 }
 
 /// The effective configuration of a run from the flags, `--config` and (with `--resume`)
@@ -220,10 +234,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !config.dataset.join("dataset.toml").is_file() {
         if config.dataset == Path::new(DEFAULT_DATASET) {
-            eprintln!("no dataset at {DEFAULT_DATASET}: synthesising the built-in one");
-            super::synth::run(super::synth::Command::Scenes(
-                super::synth::ScenesArgs::default_at(PathBuf::from(DEFAULT_DATASET)),
-            ))?;
+            synthesise_builtin(&config.dataset)?;
         } else {
             bail!(
                 "{} is not a dataset (no dataset.toml); make one with `foundobj synth scenes` \
@@ -242,6 +253,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         supervise::run(&args, &out, &config)
     }
+}
+
+/// Writes the built-in synthetic dataset (`foundobj synth scenes` with its defaults) at `at`:
+/// what `train` does when `data/synthetic` is absent.
+pub fn synthesise_builtin(at: &Path) -> anyhow::Result<()> {
+    eprintln!(
+        "no dataset at {}: synthesising the built-in one",
+        at.display()
+    );
+    super::synth::run(super::synth::Command::Scenes(
+        super::synth::ScenesArgs::default_at(at.to_path_buf()),
+    ))
 }
 
 /// `runs/train-YYYYMMDD-HHMMSS` (UTC).

@@ -42,26 +42,36 @@ impl BankPersistence for CoreScorer {
     }
 }
 
-/// Trains in this process.
-pub fn run(args: &Args, out: &Path, config: &RunConfig, dataset: Dataset) -> anyhow::Result<()> {
+/// The scoring core of `config.reward` (with the centre field of `center_field`, default the
+/// shipped `small` checkpoint, when the rule runs the geometric path), holding every training
+/// scene of `config.train.split`.
+pub fn in_process_scorer(
+    config: &RunConfig,
+    dataset: &Dataset,
+    center_field: Option<&Path>,
+) -> anyhow::Result<CoreScorer> {
     let core = if config.reward.rule == RewardRule::SemanticOnly {
         ScoringCore::new(config.reward.clone())
     } else {
-        let path = args
-            .center_field
-            .clone()
+        let path = center_field
+            .map(Path::to_path_buf)
             .unwrap_or_else(foundobj_models::center_field::default_checkpoint);
         let field = foundobj_models::center_field::CenterField::load(&path, tch::Device::Cpu)
             .with_context(|| format!("loading the centre field {}", path.display()))?;
         ScoringCore::with_center_field(config.reward.clone(), field)
     }
     .context("building the scoring core")?;
-    for name in training_scenes(&dataset, &config.train.split)? {
+    for name in training_scenes(dataset, &config.train.split)? {
         let scene = dataset.load_scene(&name)?;
         core.load_scene(&name, scene)
             .with_context(|| format!("loading scene {name} into the scoring core"))?;
     }
-    let scorer = CoreScorer(core);
+    Ok(CoreScorer(core))
+}
+
+/// Trains in this process.
+pub fn run(args: &Args, out: &Path, config: &RunConfig, dataset: Dataset) -> anyhow::Result<()> {
+    let scorer = in_process_scorer(config, &dataset, args.center_field.as_deref())?;
     let mut trainer = Trainer::new(
         dataset,
         out,
