@@ -102,7 +102,7 @@ fn writes_the_table_and_refuses_bad_input() {
             .unwrap()
             .clone()
     };
-    // Budget 0.01: full 2 iterations (150 · 0.01 rounded), ablations 1 (at least one).
+    // Budget 0.01: full 2 iterations (200 · 0.01), ablations 1 (at least one).
     assert_eq!(by_name("full")["iterations"], 2);
     assert_eq!(by_name("semantic-only")["iterations"], 1);
     // bank size 20 is the default: the same run as semantic-only.

@@ -28,6 +28,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
+use foundobj_learner::inference::SegmentOptions;
 use foundobj_learner::train::training_scenes;
 
 use crate::commands::train::{config_from_file, synthesise_builtin};
@@ -35,8 +36,9 @@ use crate::commands::train::{config_from_file, synthesise_builtin};
 /// Arguments of `bench quality`.
 #[derive(clap::Args, Debug)]
 #[command(after_help = "\
-Budget 1 trains the full method for 150 iterations and every ablation for 20 (a 2-core \
-machine needs about an hour for the whole table; geometric-reward rows cost most). The full \
+Budget 1 trains the full method for 200 iterations and every ablation for 25 (about an hour \
+for the whole table on a 2-core machine: a semantic-reward iteration takes about 6 s, a \
+geometric-reward one about 3 times that). The full \
 method is --config's [train] and [reward] (default: foundobj train's defaults, the \
 semantic-only reward); ablations of a reward path that its rule does not run switch to the \
 rule that runs only that path, and say so. Ground truth is read only to evaluate.")]
@@ -48,7 +50,7 @@ pub struct QualityArgs {
     /// The report folder to write.
     #[arg(long, value_name = "REPORT_DIR")]
     pub out: PathBuf,
-    /// Scales every row's training iterations (1: 150 for the full method, 20 per ablation;
+    /// Scales every row's training iterations (1: 200 for the full method, 25 per ablation;
     /// at least 1 each).
     #[arg(long, default_value = "1", value_parser = rows::parse_budget)]
     pub budget: f64,
@@ -68,6 +70,14 @@ pub struct QualityArgs {
     /// Centre-field checkpoint for the geometric rows (default: the shipped `small` one).
     #[arg(long, value_name = "CKPT")]
     pub center_field: Option<PathBuf>,
+    /// Held-out inference: trajectories per anchor, the greedy one and K − 1 sampled ones
+    /// (as `foundobj segment --best-of`).
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub best_of: usize,
+    /// Held-out inference: every region a trajectory passes through is a candidate mask (as
+    /// `foundobj segment --every-step`).
+    #[arg(long)]
+    pub every_step: bool,
     /// Held-out scenes rendered to PNG.
     #[arg(long, default_value_t = 3)]
     pub render: usize,
@@ -150,6 +160,9 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
     base.train.split = "train".into();
     base.train.seed = args.seed;
     let specs = rows::rows(&args.rows, &base, args.budget)?;
+    if args.best_of == 0 {
+        bail!("--best-of must be at least 1");
+    }
     if !args.dataset.exists() {
         synthesise_builtin(&args.dataset)?;
     }
@@ -180,8 +193,13 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
     );
     let options = runs::Options {
         out: &args.out,
-        seed: args.seed,
         center_field: args.center_field.as_deref(),
+        segment: SegmentOptions {
+            best_of: args.best_of,
+            every_step: args.every_step,
+            seed: args.seed,
+            ..SegmentOptions::default()
+        },
     };
     let mut done: Vec<runs::RowOutcome> = Vec::with_capacity(specs.len());
     for (i, spec) in specs.iter().enumerate() {
@@ -202,6 +220,8 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
         seed: args.seed,
         full_iterations: rows::iterations(args.budget, rows::FULL_ITERATIONS),
         ablation_iterations: rows::iterations(args.budget, rows::ABLATION_ITERATIONS),
+        best_of: args.best_of,
+        every_step: args.every_step,
         wall_s: 0.0,
     };
     let rendered = report::render_scenes(&args.out, &scenes, &done, &gt, args.render)?;

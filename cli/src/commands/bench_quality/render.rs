@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Context;
 use foundobj_core::Scene;
 use foundobj_core::eval::ScenePred;
+use foundobj_core::gt::is_valid_class;
 use image::{Rgb, RgbImage};
 
 /// Pixels of a panel's longer side.
@@ -31,9 +32,12 @@ pub fn mask_labels(num_points: usize, pred: &ScenePred) -> Vec<Option<u32>> {
     labels
 }
 
-/// The label of every point under GT values (`label * 1000 + instance`; 0 = unannotated).
+/// The label of every point under GT values (`label * 1000 + instance`): the instance when
+/// its class is evaluated (not floor, wall or unannotated).
 pub fn gt_labels(gt: &[u32]) -> Vec<Option<u32>> {
-    gt.iter().map(|&v| (v != 0).then_some(v)).collect()
+    gt.iter()
+        .map(|&v| is_valid_class(v / 1000).then_some(v))
+        .collect()
 }
 
 /// A distinct, saturated colour for `label` (golden-ratio hue steps over a hash).

@@ -95,6 +95,10 @@ pub struct Context {
     pub full_iterations: u64,
     /// Iterations of every ablation at this budget.
     pub ablation_iterations: u64,
+    /// Held-out inference: trajectories per anchor (`--best-of`).
+    pub best_of: usize,
+    /// Held-out inference: every step's region is a candidate (`--every-step`).
+    pub every_step: bool,
     /// Seconds the whole command took.
     pub wall_s: f64,
 }
@@ -298,18 +302,28 @@ pub fn write(
     );
     md.push_str(
         "Class-agnostic AP (ScanNet protocol, percent). Train scenes: a trained row's pseudo \
-         masks (agent and NCut, the training targets); held-out scenes: `segment`'s greedy \
+         masks (agent and NCut, the training targets); held-out scenes: `segment`'s \
          inference with the run's last checkpoint (no reward). Baselines are computed on \
          both. Ablations change one setting of the full method and train for the ablation \
          budget; rows with the same configuration and iterations share one run. Training \
          and inference never read gt/; only this evaluation does.\n\n",
+    );
+    let _ = writeln!(
+        md,
+        "Held-out inference: best of {} trajectories per anchor (1 = greedy only); {}.\n",
+        context.best_of,
+        if context.every_step {
+            "every step's region is a candidate mask"
+        } else {
+            "final regions only"
+        }
     );
     md.push_str(&table(rows));
     let _ = write!(
         md,
         "\n![PR curves at IoU 0.5]({PR_PNG})\n\n![training curves]({CURVES_PNG})\n\n\
          Held-out scenes from above (left to right: the full method's masks, the NCut masks, \
-         GT instances; grey = no mask):\n\n"
+         GT instances of the evaluated classes; grey = no mask):\n\n"
     );
     for s in scenes {
         let _ = writeln!(md, "![{s}]({s})\n");

@@ -11,10 +11,10 @@ use serde::Serialize;
 use crate::commands::train::RunConfig;
 
 /// Training iterations of the full method at `--budget 1`.
-pub const FULL_ITERATIONS: f64 = 150.0;
+pub const FULL_ITERATIONS: f64 = 200.0;
 
 /// Training iterations of every ablation at `--budget 1`.
-pub const ABLATION_ITERATIONS: f64 = 20.0;
+pub const ABLATION_ITERATIONS: f64 = 25.0;
 
 /// What a row measures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -215,7 +215,8 @@ mod tests {
 
     #[test]
     fn budget_scales_iterations_and_keeps_one() {
-        assert_eq!(iterations(1.0, 150.0), 150);
+        assert_eq!(iterations(1.0, FULL_ITERATIONS), 200);
+        assert_eq!(iterations(0.6, ABLATION_ITERATIONS), 15);
         assert_eq!(iterations(0.5, 20.0), 10);
         assert_eq!(iterations(0.26, 10.0), 3);
         assert_eq!(iterations(1e-6, 150.0), 1);
@@ -240,12 +241,12 @@ mod tests {
                 .unwrap()
         };
         let full = config("full");
-        assert_eq!(full.train.iterations, 150);
+        assert_eq!(full.train.iterations, 200);
         assert_eq!(full.reward, base().reward);
         // The default base is semantic-only: the semantic-path ablations keep it, and the
         // reference values of bank size and variant are the same run as semantic-only.
         let sem = run_key(&config("semantic-only")).unwrap();
-        assert_eq!(config("semantic-only").train.iterations, 20);
+        assert_eq!(config("semantic-only").train.iterations, 25);
         assert_eq!(run_key(&config("cut-cost-official")).unwrap(), sem);
         assert_eq!(run_key(&config("bank-20")).unwrap(), sem);
         assert_ne!(run_key(&config("bank-10")).unwrap(), sem);

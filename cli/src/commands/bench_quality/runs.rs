@@ -31,10 +31,10 @@ const SUPERPOINT_MIN_POINTS: usize = 100;
 pub struct Options<'a> {
     /// The report folder (`runs/<row>/` go under it).
     pub out: &'a Path,
-    /// Seed of the held-out inference.
-    pub seed: u64,
     /// The centre field of the geometric rows.
     pub center_field: Option<&'a Path>,
+    /// How the held-out scenes are segmented.
+    pub segment: SegmentOptions,
 }
 
 /// One point of a run's training curves.
@@ -267,10 +267,7 @@ fn train_row(
         "  trained {iterations} iterations in {training_s:.0} s; segmenting the held-out scenes"
     );
     let segmenter = Segmenter::load(&RunDir { root: dir.clone() }, config.train.clone())?;
-    let segment = SegmentOptions {
-        seed: options.seed,
-        ..SegmentOptions::default()
-    };
+    let segment = options.segment;
     let mut heldout = Vec::with_capacity(scenes.heldout.len());
     let mut segmentations = Vec::with_capacity(scenes.heldout.len());
     let start = Instant::now();
