@@ -167,14 +167,17 @@ pub fn table(rows: &[RowResult]) -> String {
     md
 }
 
-/// Writes `pr_curves.png` (held-out and train panels) and `training_curves.png`.
+/// Writes `pr_curves.png` (held-out and train panels, one line per run) and
+/// `training_curves.png`.
 pub fn write_figures(
     out: &Path,
     rows: &[RowResult],
     outcomes: &[RowOutcome],
 ) -> anyhow::Result<()> {
+    // One line per method: a row that reuses another's run has the same curve.
     let pr = |train: bool| -> Vec<Line> {
         rows.iter()
+            .filter(|r| r.reuses.is_none())
             .map(|r| {
                 let split = if train { &r.train } else { &r.heldout };
                 (r.name.clone(), pr_line(&split.pr50))
