@@ -36,9 +36,9 @@ use crate::commands::train::{config_from_file, synthesise_builtin};
 /// Arguments of `bench quality`.
 #[derive(clap::Args, Debug)]
 #[command(after_help = "\
-Budget 1 trains the full method for 200 iterations and every ablation for 25 (about an hour \
-for the whole table on a 2-core machine: a semantic-reward iteration takes about 6 s, a \
-geometric-reward one about 3 times that). The full \
+Budget 1 trains the full method for 200 iterations and every ablation for 25: the whole table \
+on the built-in dataset took 32 min on a shared 2-core machine (an iteration takes 0.7-12 s \
+with the semantic reward and 1.5-24 s with the geometric one, depending on the load). The full \
 method is --config's [train] and [reward] (default: foundobj train's defaults, the \
 semantic-only reward); ablations of a reward path that its rule does not run switch to the \
 rule that runs only that path, and say so. Ground truth is read only to evaluate.")]
