@@ -6,26 +6,8 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-use common::{json, s, tiny_dataset};
-
-const CONFIG: &str = r#"
-[train]
-scenes_per_batch = 2
-checkpoint_every = 2
-
-[train.rollout]
-trajectories = 12
-min_kept = 4
-"#;
-
-fn foundobj(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use common::{QUICK_CONFIG, json, run as foundobj, s, tiny_dataset};
 
 fn png_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -41,7 +23,7 @@ fn writes_the_table_and_refuses_bad_input() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 4, 3);
     let config = tmp.path().join("bench.toml");
-    std::fs::write(&config, CONFIG).unwrap();
+    std::fs::write(&config, QUICK_CONFIG).unwrap();
     let out = tmp.path().join("report");
     let rows = "superpoints,ncut,full,semantic-only,bank-20";
     let run = foundobj(&[
@@ -109,6 +91,13 @@ fn writes_the_table_and_refuses_bad_input() {
     assert_eq!(by_name("bank-20")["reuses"], "semantic-only");
     assert_eq!(by_name("bank-20")["run"], "runs/semantic-only");
     assert!(by_name("semantic-only")["reuses"].is_null());
+    // The default held-out inference: the row's reward judges, and every NCut mask is kept.
+    assert_eq!(report["heldout"], "reward-ncut");
+    assert_eq!(report["best_of"], 4);
+    assert!(
+        by_name("full")["heldout"]["masks"].as_u64().unwrap()
+            >= by_name("ncut")["heldout"]["masks"].as_u64().unwrap()
+    );
     // Superpoints are masks on every scene.
     assert!(by_name("superpoints")["heldout"]["masks"].as_u64().unwrap() > 0);
     assert!(!by_name("full")["curves"].as_array().unwrap().is_empty());

@@ -28,7 +28,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
-use foundobj_learner::inference::SegmentOptions;
+use foundobj_learner::inference::{MaskScore, SegmentOptions};
 use foundobj_learner::train::training_scenes;
 
 use crate::commands::train::{config_from_file, synthesise_builtin};
@@ -70,10 +70,17 @@ pub struct QualityArgs {
     /// Centre-field checkpoint for the geometric rows (default: the shipped `small` one).
     #[arg(long, value_name = "CKPT")]
     pub center_field: Option<PathBuf>,
+    /// Held-out inference: `reward-ncut` (the row's own reward judges the regions, with
+    /// read-only banks so that every scene is judged at the default threshold; only accepted
+    /// regions are masks, scored by the reward's pseudo-label score; the scene's NCut masks
+    /// join them as the pseudo-label store combines the two), `reward` (the same without
+    /// NCut) or `greedy` (the policy alone, no reward: `foundobj segment`'s default).
+    #[arg(long, value_enum, default_value_t = Heldout::RewardNcut)]
+    pub heldout: Heldout,
     /// Held-out inference: trajectories per anchor, the greedy one and K − 1 sampled ones
-    /// (as `foundobj segment --best-of`).
-    #[arg(long, value_name = "K", default_value_t = 1)]
-    pub best_of: usize,
+    /// (as `foundobj segment --best-of`; default 4 with a reward, 1 for `greedy`).
+    #[arg(long, value_name = "K")]
+    pub best_of: Option<usize>,
     /// Held-out inference: every region a trajectory passes through is a candidate mask (as
     /// `foundobj segment --every-step`).
     #[arg(long)]
@@ -84,6 +91,30 @@ pub struct QualityArgs {
     /// Replace a report already in --out.
     #[arg(long)]
     pub force: bool,
+}
+
+/// The split trained on.
+pub const TRAIN_SPLIT: &str = "train";
+/// The split held out.
+pub const HELDOUT_SPLIT: &str = "val";
+
+/// How the held-out scenes are segmented.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Heldout {
+    /// The policy alone (no reward).
+    Greedy,
+    /// The row's reward, read-only banks.
+    Reward,
+    /// The row's reward, read-only banks, plus the scene's NCut masks.
+    RewardNcut,
+}
+
+impl Heldout {
+    /// Whether the row's reward judges the held-out regions.
+    pub fn rewarded(self) -> bool {
+        self != Heldout::Greedy
+    }
 }
 
 /// The scenes of the table.
@@ -157,10 +188,13 @@ fn prepare_out(out: &Path, force: bool) -> anyhow::Result<()> {
 pub fn run(args: QualityArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut base = config_from_file(&args.dataset, args.config.as_deref())?;
-    base.train.split = "train".into();
+    base.train.split = TRAIN_SPLIT.into();
     base.train.seed = args.seed;
     let specs = rows::rows(&args.rows, &base, args.budget)?;
-    if args.best_of == 0 {
+    let best_of = args
+        .best_of
+        .unwrap_or(if args.heldout.rewarded() { 4 } else { 1 });
+    if best_of == 0 {
         bail!("--best-of must be at least 1");
     }
     if !args.dataset.exists() {
@@ -169,8 +203,8 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
     let dataset = Dataset::open(&args.dataset)
         .with_context(|| format!("opening dataset {}", args.dataset.display()))?;
     let scenes = Scenes {
-        train: load_split(&dataset, "train")?,
-        heldout: load_split(&dataset, "val")?,
+        train: load_split(&dataset, TRAIN_SPLIT)?,
+        heldout: load_split(&dataset, HELDOUT_SPLIT)?,
         dataset,
     };
     let gt = {
@@ -195,11 +229,18 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
         out: &args.out,
         center_field: args.center_field.as_deref(),
         segment: SegmentOptions {
-            best_of: args.best_of,
+            best_of,
             every_step: args.every_step,
             seed: args.seed,
-            ..SegmentOptions::default()
+            score: if args.heldout.rewarded() {
+                MaskScore::Reward
+            } else {
+                MaskScore::Value
+            },
+            accepted_only: args.heldout.rewarded(),
+            with_ncut: args.heldout == Heldout::RewardNcut,
         },
+        heldout_reward: args.heldout.rewarded(),
     };
     let mut done: Vec<runs::RowOutcome> = Vec::with_capacity(specs.len());
     for (i, spec) in specs.iter().enumerate() {
@@ -220,7 +261,8 @@ pub fn run(args: QualityArgs) -> anyhow::Result<()> {
         seed: args.seed,
         full_iterations: rows::iterations(args.budget, rows::FULL_ITERATIONS),
         ablation_iterations: rows::iterations(args.budget, rows::ABLATION_ITERATIONS),
-        best_of: args.best_of,
+        heldout: args.heldout,
+        best_of,
         every_step: args.every_step,
         wall_s: 0.0,
     };

@@ -95,6 +95,8 @@ pub struct Context {
     pub full_iterations: u64,
     /// Iterations of every ablation at this budget.
     pub ablation_iterations: u64,
+    /// Held-out inference (`--heldout`).
+    pub heldout: super::Heldout,
     /// Held-out inference: trajectories per anchor (`--best-of`).
     pub best_of: usize,
     /// Held-out inference: every step's region is a candidate (`--every-step`).
@@ -306,14 +308,24 @@ pub fn write(
     md.push_str(
         "Class-agnostic AP (ScanNet protocol, percent). Train scenes: a trained row's pseudo \
          masks (agent and NCut, the training targets); held-out scenes: `segment`'s \
-         inference with the run's last checkpoint (no reward). Baselines are computed on \
+         inference with the run's last checkpoint (see below). Baselines are computed on \
          both. Ablations change one setting of the full method and train for the ablation \
          budget; rows with the same configuration and iterations share one run. Training \
          and inference never read gt/; only this evaluation does.\n\n",
     );
     let _ = writeln!(
         md,
-        "Held-out inference: best of {} trajectories per anchor (1 = greedy only); {}.\n",
+        "Held-out inference: {}; best of {} trajectories per anchor (1 = greedy only); {}.\n",
+        match context.heldout {
+            super::Heldout::Greedy => "the policy alone, no reward (`greedy`)",
+            super::Heldout::Reward =>
+                "the row's reward judges every region with read-only banks (the default \
+                 threshold), only accepted regions are masks, scored by the reward (`reward`)",
+            super::Heldout::RewardNcut =>
+                "the row's reward judges every region with read-only banks (the default \
+                 threshold), only accepted regions are masks, scored by the reward, and the \
+                 scene's NCut masks join them as in the pseudo-label store (`reward-ncut`)",
+        },
         context.best_of,
         if context.every_step {
             "every step's region is a candidate mask"

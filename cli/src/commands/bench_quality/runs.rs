@@ -7,6 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
+use foundobj_actor::RewardScorer;
 use foundobj_core::Scene;
 use foundobj_core::baseline::{ncut_predictions, superpoint_masks};
 use foundobj_core::eval::ScenePred;
@@ -35,6 +36,8 @@ pub struct Options<'a> {
     pub center_field: Option<&'a Path>,
     /// How the held-out scenes are segmented.
     pub segment: SegmentOptions,
+    /// Whether the row's reward (read-only banks) judges the held-out regions.
+    pub heldout_reward: bool,
 }
 
 /// One point of a run's training curves.
@@ -268,13 +271,31 @@ fn train_row(
     );
     let segmenter = Segmenter::load(&RunDir { root: dir.clone() }, config.train.clone())?;
     let segment = options.segment;
+    // The row's reward over the held-out scenes, judging only: with read-only banks every
+    // region is judged at the default threshold, whatever the order of the anchors.
+    let heldout_scorer = if options.heldout_reward {
+        let mut judge = config.clone();
+        judge.train.split = super::HELDOUT_SPLIT.into();
+        judge.reward.update_banks = false;
+        Some(in_process_scorer(
+            &judge,
+            &scenes.dataset,
+            options.center_field,
+        )?)
+    } else {
+        None
+    };
+    let scorer: &dyn RewardScorer = match &heldout_scorer {
+        Some(s) => s,
+        None => &NeverAccept,
+    };
     let mut heldout = Vec::with_capacity(scenes.heldout.len());
     let mut segmentations = Vec::with_capacity(scenes.heldout.len());
     let start = Instant::now();
     for scene in &scenes.heldout {
         let t = Instant::now();
         let seg = segmenter
-            .segment(scene, &NeverAccept, &segment)
+            .segment(scene, scorer, &segment)
             .with_context(|| format!("segmenting {}", scene.name))?;
         heldout.push(foundobj_learner::inference::scene_predictions(
             scene, &seg.masks,
