@@ -9,6 +9,13 @@ use std::path::Path;
 
 use common::{QUICK_CONFIG, json, run as foundobj, s, tiny_dataset};
 
+/// `foundobj bench quality --dataset DATASET --out OUT EXTRA…`, whatever its exit status.
+fn quality(dataset: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["bench", "quality", "--dataset", s(dataset), "--out", s(out)];
+    args.extend_from_slice(extra);
+    foundobj(&args)
+}
+
 fn png_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
@@ -26,20 +33,11 @@ fn writes_the_table_and_refuses_bad_input() {
     std::fs::write(&config, QUICK_CONFIG).unwrap();
     let out = tmp.path().join("report");
     let rows = "superpoints,ncut,full,semantic-only,bank-20";
-    let run = foundobj(&[
-        "bench",
-        "quality",
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&out),
-        "--budget",
-        "0.01",
-        "--rows",
-        rows,
-        "--config",
-        s(&config),
-    ]);
+    let run = quality(
+        &data,
+        &out,
+        &["--budget", "0.01", "--rows", rows, "--config", s(&config)],
+    );
     assert!(
         run.status.success(),
         "bench quality failed:\n{}",
@@ -128,16 +126,7 @@ fn writes_the_table_and_refuses_bad_input() {
     );
 
     // A second run into the same folder is refused without --force.
-    let again = foundobj(&[
-        "bench",
-        "quality",
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&out),
-        "--rows",
-        "superpoints",
-    ]);
+    let again = quality(&data, &out, &["--rows", "superpoints"]);
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 
@@ -162,43 +151,16 @@ fn writes_the_table_and_refuses_bad_input() {
         "{}",
         String::from_utf8_lossy(&synth.stderr)
     );
-    let refused = foundobj(&[
-        "bench",
-        "quality",
-        "--dataset",
-        s(&no_val),
-        "--out",
-        s(&tmp.path().join("r2")),
-        "--rows",
-        "superpoints",
-    ]);
+    let refused = quality(&no_val, &tmp.path().join("r2"), &["--rows", "superpoints"]);
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("\"val\""), "{err}");
     assert!(!tmp.path().join("r2/report.json").exists());
 
     // Unknown rows and a zero budget.
-    let refused = foundobj(&[
-        "bench",
-        "quality",
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&tmp.path().join("r3")),
-        "--rows",
-        "full,nope",
-    ]);
+    let refused = quality(&data, &tmp.path().join("r3"), &["--rows", "full,nope"]);
     assert!(String::from_utf8_lossy(&refused.stderr).contains("unknown row \"nope\""));
-    let refused = foundobj(&[
-        "bench",
-        "quality",
-        "--dataset",
-        s(&data),
-        "--out",
-        s(&tmp.path().join("r3")),
-        "--budget",
-        "0",
-    ]);
+    let refused = quality(&data, &tmp.path().join("r3"), &["--budget", "0"]);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--budget"));
 }

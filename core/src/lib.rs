@@ -2,6 +2,7 @@
 //! evaluation and the scoring kernels. Free of libtorch and tokio, so every process reuses it.
 
 pub mod baseline;
+pub mod colour;
 pub mod csr;
 pub mod cutcost;
 pub mod dataset;

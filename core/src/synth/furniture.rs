@@ -121,22 +121,6 @@ fn jitter(rng: &mut ChaCha8Rng, c: [f32; 3], amount: f32) -> [f32; 3] {
     c.map(|v| (v + d + u(rng, -amount, amount) * 0.4).clamp(0.0, 255.0))
 }
 
-fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
-    let h6 = (h.rem_euclid(1.0)) * 6.0;
-    let i = h6.floor() as i32;
-    let f = h6 - i as f32;
-    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
-    let (r, g, b) = match i {
-        0 => (v, t, p),
-        1 => (q, v, p),
-        2 => (p, v, t),
-        3 => (p, q, v),
-        4 => (t, p, v),
-        _ => (v, p, q),
-    };
-    [r * 255.0, g * 255.0, b * 255.0]
-}
-
 /// A wood tone.
 pub(crate) fn wood(rng: &mut ChaCha8Rng) -> [f32; 3] {
     const W: [[f32; 3]; 6] = [
@@ -160,12 +144,12 @@ pub(crate) fn neutral(rng: &mut ChaCha8Rng, lo: f32, hi: f32) -> [f32; 3] {
 
 /// A muted fabric colour.
 pub(crate) fn fabric(rng: &mut ChaCha8Rng) -> [f32; 3] {
-    hsv(u(rng, 0.0, 1.0), u(rng, 0.2, 0.6), u(rng, 0.3, 0.8))
+    crate::colour::hsv(u(rng, 0.0, 1.0), u(rng, 0.2, 0.6), u(rng, 0.3, 0.8))
 }
 
 /// A saturated colour (pictures, books).
 fn bright(rng: &mut ChaCha8Rng) -> [f32; 3] {
-    hsv(u(rng, 0.0, 1.0), u(rng, 0.4, 0.9), u(rng, 0.35, 0.95))
+    crate::colour::hsv(u(rng, 0.0, 1.0), u(rng, 0.4, 0.9), u(rng, 0.35, 0.95))
 }
 
 /// A surface colour for a furniture body: wood, neutral or fabric.

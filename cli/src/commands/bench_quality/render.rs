@@ -44,20 +44,7 @@ pub fn gt_labels(gt: &[u32]) -> Vec<Option<u32>> {
 fn colour(label: u32) -> Rgb<u8> {
     let h =
         (u64::from(label).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f64 / (1u64 << 24) as f64;
-    let (s, v) = (0.75, 0.92);
-    let i = (h * 6.0).floor();
-    let f = h * 6.0 - i;
-    let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
-    let (r, g, b) = match i as u32 % 6 {
-        0 => (v, t, p),
-        1 => (q, v, p),
-        2 => (p, v, t),
-        3 => (p, q, v),
-        4 => (t, p, v),
-        _ => (v, p, q),
-    };
-    let c = |x: f64| (x * 255.0).round() as u8;
-    Rgb([c(r), c(g), c(b)])
+    Rgb(foundobj_core::colour::hsv(h as f32, 0.75, 0.92).map(|x| x.round() as u8))
 }
 
 /// Writes `path`: one top-down panel of `scene` per labelling in `panels`, left to right.
