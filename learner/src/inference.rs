@@ -26,8 +26,7 @@ use foundobj_actor::rollout::{Sampled, run_task};
 use foundobj_actor::trajectory::Trajectory;
 use foundobj_actor::{Candidate, PrepareConfig, PreparedScene, RewardScorer, RewardVerdict};
 use foundobj_core::Scene;
-use foundobj_core::baseline::AGNOSTIC_LABEL;
-use foundobj_core::eval::{PredInstance, ScenePred};
+use foundobj_core::eval::ScenePred;
 use foundobj_core::ncut::ncut_masks;
 use foundobj_models::backbone::Backbone;
 use foundobj_models::device::DeviceSpec;
@@ -428,20 +427,7 @@ pub fn scene_predictions(scene: &Scene, masks: &[SegmentMask]) -> ScenePred {
     let members = scene.superpoint_members();
     let instances = masks
         .iter()
-        .map(|m| {
-            let mut vertices: Vec<u32> = m
-                .superpoints
-                .iter()
-                .filter(|&&s| (s as usize) < members.rows())
-                .flat_map(|&s| members.row(s as usize).iter().copied())
-                .collect();
-            vertices.sort_unstable();
-            PredInstance {
-                vertices,
-                label: AGNOSTIC_LABEL,
-                score: m.score,
-            }
-        })
+        .map(|m| crate::predictions::instance(&members, &m.superpoints, m.score))
         .collect();
     ScenePred { instances }
 }

@@ -2,6 +2,7 @@
 
 use foundobj_core::Scene;
 use foundobj_core::baseline::AGNOSTIC_LABEL;
+use foundobj_core::csr::Csr;
 use foundobj_core::eval::{PredInstance, ScenePred};
 
 use crate::pseudo::PseudoStore;
@@ -13,6 +14,22 @@ pub enum MaskSet {
     AgentAndNcut,
     /// The agent's masks only.
     Agent,
+}
+
+/// A mask of superpoints as a class-agnostic prediction: the vertices of its superpoints
+/// (`members`, [`Scene::superpoint_members`]), ascending; ids outside the scene are ignored.
+pub fn instance(members: &Csr, superpoints: &[u32], score: f64) -> PredInstance {
+    let mut vertices: Vec<u32> = superpoints
+        .iter()
+        .filter(|&&s| (s as usize) < members.rows())
+        .flat_map(|&s| members.row(s as usize).iter().copied())
+        .collect();
+    vertices.sort_unstable();
+    PredInstance {
+        vertices,
+        label: AGNOSTIC_LABEL,
+        score,
+    }
 }
 
 /// The masks of `scene` in `store` as class-agnostic predictions: the agent's masks with their
@@ -27,19 +44,7 @@ pub fn scene_predictions(
     ncut_score: f64,
 ) -> ScenePred {
     let members = scene.superpoint_members();
-    let to_instance = |superpoints: &[u32], score: f64| {
-        let mut vertices: Vec<u32> = superpoints
-            .iter()
-            .filter(|&&s| (s as usize) < members.rows())
-            .flat_map(|&s| members.row(s as usize).iter().copied())
-            .collect();
-        vertices.sort_unstable();
-        PredInstance {
-            vertices,
-            label: AGNOSTIC_LABEL,
-            score,
-        }
-    };
+    let to_instance = |superpoints: &[u32], score: f64| instance(&members, superpoints, score);
     let mut instances: Vec<PredInstance> = store
         .masks(&scene.name)
         .iter()
