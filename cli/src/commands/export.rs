@@ -1,10 +1,12 @@
 //! `foundobj export`: a run's pseudo masks as ScanNet benchmark prediction files (and, with
 //! `--ply`, coloured PLY files of the masks per scene).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
+use foundobj_core::eval::ScenePred;
 use foundobj_core::export::{write_coloured_ply, write_prediction_files};
 use foundobj_core::mesh::Mesh;
 use foundobj_learner::predictions::{MaskSet, scene_predictions};
@@ -59,16 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let pred = scene_predictions(&store, &scene, set, config.train.pseudo.ncut_score);
         write_prediction_files(&args.out, name, scene.num_points(), &pred)?;
         if args.ply {
-            let dir = args.out.join("ply");
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let mesh = Mesh {
-                vertices: scene.xyz.clone(),
-                colors: Some(scene.rgb.clone()),
-                alpha: None,
-                normals: Some(scene.normal.clone()),
-                faces: scene.faces.clone().unwrap_or_default(),
-            };
-            write_coloured_ply(&dir.join(format!("{name}.ply")), &mesh, &pred)?;
+            write_mask_ply(&args.out, &scene, &pred)?;
         }
         total += pred.instances.len();
     }
@@ -77,5 +70,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         scenes.len(),
         args.out.display()
     );
+    Ok(())
+}
+
+/// Writes `OUT/ply/<scene>.ply`: the scene's mesh with every vertex coloured by its mask in
+/// `pred` (shared by `export --ply` and `segment --ply`).
+pub fn write_mask_ply(out: &Path, scene: &Scene, pred: &ScenePred) -> anyhow::Result<()> {
+    let dir = out.join("ply");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mesh = Mesh {
+        vertices: scene.xyz.clone(),
+        colors: Some(scene.rgb.clone()),
+        alpha: None,
+        normals: Some(scene.normal.clone()),
+        faces: scene.faces.clone().unwrap_or_default(),
+    };
+    write_coloured_ply(&dir.join(format!("{}.ply", scene.name)), &mesh, pred)?;
     Ok(())
 }

@@ -12,8 +12,7 @@ use anyhow::{Context, bail};
 use foundobj_actor::RewardScorer;
 use foundobj_actor::remote::RemoteScorer;
 use foundobj_core::dataset::Dataset;
-use foundobj_core::export::{write_coloured_ply, write_prediction_files};
-use foundobj_core::mesh::Mesh;
+use foundobj_core::export::write_prediction_files;
 use foundobj_learner::inference::{
     MaskScore, NeverAccept, SegmentOptions, Segmenter, scene_predictions,
 };
@@ -21,6 +20,7 @@ use foundobj_learner::train::RunDir;
 use reward_server::pool::RewardPool;
 use serde::Serialize;
 
+use super::export::write_mask_ply;
 use super::train::RunConfig;
 
 /// Arguments.
@@ -184,16 +184,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let pred = scene_predictions(&scene, &seg.masks);
         write_prediction_files(&args.out, name, scene.num_points(), &pred)?;
         if args.ply {
-            let dir = args.out.join("ply");
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let mesh = Mesh {
-                vertices: scene.xyz.clone(),
-                colors: Some(scene.rgb.clone()),
-                alpha: None,
-                normals: Some(scene.normal.clone()),
-                faces: scene.faces.clone().unwrap_or_default(),
-            };
-            write_coloured_ply(&dir.join(format!("{name}.ply")), &mesh, &pred)?;
+            write_mask_ply(&args.out, &scene, &pred)?;
         }
         println!(
             "{name}: {} masks ({} candidates from {} trajectories) in {seconds:.2} s",
