@@ -29,7 +29,6 @@ use foundobj_core::Scene;
 use foundobj_core::eval::ScenePred;
 use foundobj_core::ncut::ncut_masks;
 use foundobj_models::backbone::Backbone;
-use foundobj_models::device::DeviceSpec;
 use foundobj_models::policy::PolicyNet;
 use tch::{Device, nn};
 
@@ -230,14 +229,7 @@ impl Segmenter {
                 dir.display()
             )));
         }
-        if config.threads > 0 {
-            tch::set_num_threads(config.threads as i32);
-        }
-        let device = config
-            .device
-            .parse::<DeviceSpec>()
-            .and_then(DeviceSpec::resolve)
-            .map_err(|e| LearnerError::Invalid(format!("device: {e}")))?;
+        let device = config.compute_device()?;
         let mut vars = nn::VarStore::new(device);
         let backbone = Backbone::new(&(vars.root() / "backbone"), config.backbone);
         let policy = PolicyNet::new(&(vars.root() / "policy"), config.policy);

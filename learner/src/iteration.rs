@@ -26,7 +26,6 @@ use foundobj_core::gt::read_gt;
 use foundobj_core::ncut::ncut_masks;
 use foundobj_core::superpoint_stats::SuperpointStats;
 use foundobj_models::backbone::{Backbone, BackboneInput};
-use foundobj_models::device::DeviceSpec;
 use foundobj_models::policy::PolicyNet;
 use rand::SeedableRng;
 use rand::seq::index::sample;
@@ -158,14 +157,7 @@ impl<'a> Learner<'a> {
         resume: bool,
     ) -> Result<Self> {
         config.validate()?;
-        if config.threads > 0 {
-            tch::set_num_threads(config.threads as i32);
-        }
-        let device = config
-            .device
-            .parse::<DeviceSpec>()
-            .and_then(DeviceSpec::resolve)
-            .map_err(|e| LearnerError::Invalid(format!("device: {e}")))?;
+        let device = config.compute_device()?;
         let names = training_scenes(&dataset, &config.split)?;
         if names.is_empty() {
             return Err(LearnerError::Invalid(format!(

@@ -104,6 +104,17 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// Applies `threads` to libtorch (when set) and resolves `device` on this machine.
+    pub fn compute_device(&self) -> Result<tch::Device> {
+        if self.threads > 0 {
+            tch::set_num_threads(self.threads as i32);
+        }
+        self.device
+            .parse::<DeviceSpec>()
+            .and_then(DeviceSpec::resolve)
+            .map_err(|e| LearnerError::Invalid(format!("device: {e}")))
+    }
+
     /// Checks what the networks and the loop need.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnerError::Invalid(format!("train config: {m}")));
