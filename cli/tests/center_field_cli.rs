@@ -82,6 +82,41 @@ fn synth_train_verify_eval() {
         serde_json::from_str(&std::fs::read_to_string(ckpt.with_extension("json")).unwrap())
             .unwrap();
     assert_eq!(summary["step"], 3);
+    assert_eq!(summary["config"]["head"], "gated-centre");
+    // The moving average is a checkpoint of its own.
+    let ema = dir.path().join("cf.ema.safetensors");
+    assert!(ema.exists(), "no moving average beside the checkpoint");
+    // A warm start of the reference head from the gated one keeps every tensor but the head.
+    let warm = dir.path().join("warm.safetensors");
+    let out = foundobj(&[
+        "train-center-field",
+        "--data",
+        s(&data),
+        "--head",
+        "offset",
+        "--init-from",
+        s(&ema),
+        "--steps",
+        "1",
+        "--out",
+        s(&warm),
+        "--batch-size",
+        "1",
+        "--max-points",
+        "64",
+        "--ema-decay",
+        "0",
+    ]);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        log.contains("2 tensors keep their fresh values: decoder.head.bias, decoder.head.weight"),
+        "{log}"
+    );
+    let warm_summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(warm.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(warm_summary["config"]["head"], "offset");
+    assert!(!dir.path().join("warm.ema.safetensors").exists());
     let scene = data.join("000000");
     let out = foundobj(&[
         "center-field",
@@ -123,6 +158,25 @@ fn synth_train_verify_eval() {
     assert_eq!(table["crop"]["expected"], "fail");
     let rate = table["object"]["pass_rate"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&rate));
+    let agreement = table["object"]["oracle_agreement"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&agreement));
+    // The perfect field (each sample's own target): whole objects pass, crops and fragments
+    // fail, and it agrees with itself.
+    let out = foundobj(&[
+        "center-field",
+        "eval",
+        "--oracle",
+        "--data",
+        s(&data),
+        "--json",
+    ]);
+    let oracle: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(oracle["object"]["pass_rate"], 1.0, "{oracle}");
+    assert_eq!(oracle["crop"]["pass_rate"], 0.0, "{oracle}");
+    assert_eq!(oracle["fragment"]["pass_rate"], 0.0, "{oracle}");
+    for kind in ["object", "box", "fragment", "crop", "multi"] {
+        assert_eq!(oracle[kind]["oracle_agreement"], 1.0, "{oracle}");
+    }
     // A missing checkpoint is an error naming it.
     let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
         .args([

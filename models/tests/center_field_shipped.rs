@@ -14,6 +14,7 @@ fn shipped_checkpoint_loads_and_separates_objects_from_crops() {
     let small = CenterFieldConfig::small();
     assert_eq!(net.config().grid, small.grid);
     assert_eq!(net.config().channels, small.channels);
+    assert_eq!(net.config().head, small.head);
     assert!(
         std::fs::metadata(&path).unwrap().len() < 20 << 20,
         "checkpoint over 20 MB"

@@ -2,7 +2,7 @@
 //! continues exactly where the saved one stopped.
 
 use foundobj_models::center_field::augment::AugmentParams;
-use foundobj_models::center_field::train::{TrainParams, TrainSample, Trainer};
+use foundobj_models::center_field::train::{TrainParams, TrainSample, Trainer, ema_path};
 use foundobj_models::center_field::{CenterField, CenterFieldConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -78,7 +78,7 @@ fn loss_decreases_on_a_fixed_sample() {
         },
         ..params()
     };
-    let mut tr = Trainer::new(net, fixed);
+    let mut tr = Trainer::new(net, fixed).unwrap();
     let batch = vec![sample(), sample()];
     let first: f64 = (0..5)
         .map(|s| tr.train_step(&batch, &mut rng(s)).loss)
@@ -108,11 +108,12 @@ fn resume_continues_exactly() {
         .unwrap()
         .save(&init)
         .unwrap();
-    let mut straight = Trainer::new(CenterField::load(&init, Device::Cpu).unwrap(), params());
+    let mut straight =
+        Trainer::new(CenterField::load(&init, Device::Cpu).unwrap(), params()).unwrap();
     for s in 0..5 {
         straight.train_step(&batch, &mut rng(s));
     }
-    let mut first = Trainer::new(CenterField::load(&init, Device::Cpu).unwrap(), params());
+    let mut first = Trainer::new(CenterField::load(&init, Device::Cpu).unwrap(), params()).unwrap();
     for s in 0..3 {
         first.train_step(&batch, &mut rng(s));
     }
@@ -129,4 +130,44 @@ fn resume_continues_exactly() {
         let d = f64::try_from((t - &b[name]).abs().max()).unwrap();
         assert!(d < 1e-6, "{name} differs by {d} after resuming");
     }
+    assert!(ema_path(&path).exists(), "the moving average was not saved");
+    let a = straight.ema.as_ref().unwrap().var_store().variables();
+    let b = resumed.ema.as_ref().unwrap().var_store().variables();
+    for (name, t) in &a {
+        let d = f64::try_from((t - &b[name]).abs().max()).unwrap();
+        assert!(d < 1e-6, "average of {name} differs by {d} after resuming");
+    }
+}
+
+#[test]
+fn moving_average_follows_the_weights() {
+    tch::set_num_threads(1);
+    let batch = vec![sample(), sample()];
+    let net = CenterField::new(config(), 3, Device::Cpu).unwrap();
+    let start = net.duplicate().unwrap();
+    let half = TrainParams {
+        ema_decay: 0.5,
+        ..params()
+    };
+    let mut tr = Trainer::new(net, half).unwrap();
+    tr.train_step(&batch, &mut rng(0));
+    let (w, init) = (
+        tr.net.var_store().variables(),
+        start.var_store().variables(),
+    );
+    let ema = tr.ema.as_ref().unwrap().var_store().variables();
+    let mut moved = 0;
+    for (name, avg) in &ema {
+        let want = (&init[name] + &w[name]) * 0.5;
+        let d = f64::try_from((avg - want).abs().max()).unwrap();
+        assert!(d < 1e-6, "average of {name} is off by {d}");
+        moved += usize::from(f64::try_from((&w[name] - &init[name]).abs().max()).unwrap() > 0.0);
+    }
+    assert!(moved > 0, "the step changed no weight");
+    let off = TrainParams {
+        ema_decay: 0.0,
+        ..params()
+    };
+    let tr = Trainer::new(CenterField::new(config(), 3, Device::Cpu).unwrap(), off).unwrap();
+    assert!(tr.ema.is_none());
 }

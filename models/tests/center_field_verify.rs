@@ -2,7 +2,7 @@
 
 use foundobj_models::center_field::verify::{normalise, verdict};
 use foundobj_models::center_field::{
-    CenterField, CenterFieldConfig, CenterFieldError, VerifyParams,
+    CenterField, CenterFieldConfig, CenterFieldError, FieldHead, VerifyParams,
 };
 use tch::{Device, Tensor};
 
@@ -217,4 +217,77 @@ fn predict_without_padding_equals_the_padded_forward() {
             }
         }
     }
+}
+
+/// Sets the head's last linear layer to zero weights and the given bias.
+fn set_head_bias(net: &CenterField, bias: &[f32]) {
+    tch::no_grad(|| {
+        for (name, mut v) in net.var_store().variables() {
+            match name.as_str() {
+                "decoder.head.weight" => {
+                    let _ = v.zero_();
+                }
+                "decoder.head.bias" => v.copy_(&Tensor::from_slice(bias)),
+                _ => {}
+            }
+        }
+    });
+}
+
+#[test]
+fn the_two_heads_turn_their_outputs_into_the_field() {
+    let occ = Tensor::rand([2, 1, 8, 8, 8], (tch::Kind::Float, Device::Cpu)).round();
+    let q = Tensor::rand([2, 20, 3], (tch::Kind::Float, Device::Cpu)) - 0.5;
+    // Offset: the three outputs are c(p).
+    let offset = CenterField::new(
+        CenterFieldConfig {
+            head: FieldHead::Offset,
+            ..tiny()
+        },
+        1,
+        Device::Cpu,
+    )
+    .unwrap();
+    set_head_bias(&offset, &[0.1, -0.2, 0.3]);
+    let c = tch::no_grad(|| offset.forward(&occ, &q));
+    let want = Tensor::from_slice(&[0.1f32, -0.2, 0.3]).expand([2, 20, 3], false);
+    assert!(f64::try_from((c - want).abs().max()).unwrap() < 1e-6);
+    // Gated centre: c(p) = σ(s)·(p − ĉ) with ĉ = (0.1, −0.2, 0.3) and s = 1.5.
+    let gated = CenterField::new(tiny(), 1, Device::Cpu).unwrap();
+    assert_eq!(gated.config().head, FieldHead::GatedCentre);
+    set_head_bias(&gated, &[0.1, -0.2, 0.3, 1.5]);
+    let c = tch::no_grad(|| gated.forward(&occ, &q));
+    let centre = Tensor::from_slice(&[0.1f32, -0.2, 0.3]);
+    let want = (&q - centre) * (1.0 / (1.0 + (-1.5f64).exp()));
+    assert!(f64::try_from((c - want).abs().max()).unwrap() < 1e-6);
+}
+
+#[test]
+fn init_from_copies_every_tensor_of_matching_name_and_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("offset.safetensors");
+    let offset = CenterField::new(
+        CenterFieldConfig {
+            head: FieldHead::Offset,
+            ..tiny()
+        },
+        8,
+        Device::Cpu,
+    )
+    .unwrap();
+    offset.save(&path).unwrap();
+    let mut gated = CenterField::new(tiny(), 9, Device::Cpu).unwrap();
+    let kept = gated.init_from(&path).unwrap();
+    assert_eq!(kept, vec!["decoder.head.bias", "decoder.head.weight"]);
+    let src = offset.var_store().variables();
+    for (name, v) in gated.var_store().variables() {
+        if !kept.contains(&name) {
+            let d = f64::try_from((&v - &src[&name]).abs().max()).unwrap();
+            assert_eq!(d, 0.0, "{name} was not copied");
+        }
+    }
+    assert!(matches!(
+        gated.init_from(&dir.path().join("missing.safetensors")),
+        Err(CenterFieldError::Checkpoint { .. })
+    ));
 }

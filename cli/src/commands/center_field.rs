@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::Subcommand;
 use foundobj_core::ply::read_ply;
 use foundobj_core::synth::objects::{SampleKind, list_samples, read_sample};
+use foundobj_models::center_field::verify::verify_known_field;
 use foundobj_models::center_field::{CenterField, VerifyParams, default_checkpoint};
 use foundobj_models::device::DeviceSpec;
 
@@ -62,6 +63,10 @@ pub struct EvalArgs {
     /// than 6000 voxels, REFERENCE §3.1); default: every sample.
     #[arg(long)]
     pub max_points: Option<usize>,
+    /// Judge every sample's own training target (the field a perfect network predicts)
+    /// instead of a checkpoint: the most the verification rule can score on these samples.
+    #[arg(long, conflicts_with = "checkpoint")]
+    pub oracle: bool,
     /// Print the table as JSON.
     #[arg(long)]
     pub json: bool,
@@ -75,17 +80,21 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     }
 }
 
+fn verify_params(common: &Common) -> anyhow::Result<VerifyParams> {
+    anyhow::ensure!(common.batch_size > 0, "--batch-size must be at least 1");
+    Ok(VerifyParams {
+        batch_size: common.batch_size,
+        ..VerifyParams::default()
+    })
+}
+
 fn load(common: &Common) -> anyhow::Result<(CenterField, VerifyParams)> {
     anyhow::ensure!(common.threads > 0, "--threads must be at least 1");
-    anyhow::ensure!(common.batch_size > 0, "--batch-size must be at least 1");
+    let params = verify_params(common)?;
     tch::set_num_threads(common.threads);
     let path = common.checkpoint.clone().unwrap_or_else(default_checkpoint);
     let net = CenterField::load(&path, common.device.resolve()?)
         .with_context(|| format!("loading centre field {}", path.display()))?;
-    let params = VerifyParams {
-        batch_size: common.batch_size,
-        ..VerifyParams::default()
-    };
     Ok((net, params))
 }
 
@@ -171,10 +180,19 @@ struct KindRow {
     samples: usize,
     passed: usize,
     correct: usize,
+    /// Samples whose own training target (a perfect field) passes.
+    oracle_passed: usize,
+    /// Samples whose verdict equals the perfect field's.
+    agrees: usize,
 }
 
 fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    let (net, params) = load(&args.common)?;
+    let (net, params) = if args.oracle {
+        (None, verify_params(&args.common)?)
+    } else {
+        let (net, params) = load(&args.common)?;
+        (Some(net), params)
+    };
     let files =
         list_samples(&args.data).with_context(|| format!("listing {}", args.data.display()))?;
     anyhow::ensure!(
@@ -192,13 +210,24 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         if let Some(max) = args.max_points {
             samples.retain(|s| s.points.len() < max);
         }
-        let refs: Vec<&[[f32; 3]]> = samples.iter().map(|s| s.points.as_slice()).collect();
-        let results = net.verify_batch_with(&refs, &params)?;
+        let results = match &net {
+            Some(net) => {
+                let refs: Vec<&[[f32; 3]]> = samples.iter().map(|s| s.points.as_slice()).collect();
+                net.verify_batch_with(&refs, &params)?
+            }
+            None => samples
+                .iter()
+                .map(|s| verify_known_field(&s.points, &s.targets(), &params))
+                .collect::<Result<_, _>>()?,
+        };
         for (s, v) in samples.iter().zip(results) {
+            let perfect = verify_known_field(&s.points, &s.targets(), &params)?.pass;
             let row = rows.entry(s.kind).or_default();
             row.samples += 1;
             row.passed += usize::from(v.pass);
             row.correct += usize::from(v.pass == s.kind.expected_pass());
+            row.oracle_passed += usize::from(perfect);
+            row.agrees += usize::from(v.pass == perfect);
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
@@ -218,6 +247,8 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         "expected": if k.expected_pass() { "pass" } else { "fail" },
                         "pass_rate": r.passed as f64 / r.samples as f64,
                         "accuracy": r.correct as f64 / r.samples as f64,
+                        "oracle_pass_rate": r.oracle_passed as f64 / r.samples as f64,
+                        "oracle_agreement": r.agrees as f64 / r.samples as f64,
                     }),
                 )
             })
@@ -225,29 +256,45 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&table)?);
     } else {
         println!(
-            "{:<10} {:>8} {:>9} {:>10} {:>9}",
-            "kind", "samples", "expected", "pass rate", "accuracy"
+            "{:<10} {:>8} {:>9} {:>10} {:>9} {:>12} {:>15}",
+            "kind",
+            "samples",
+            "expected",
+            "pass rate",
+            "accuracy",
+            "oracle pass",
+            "agrees w/ oracle"
         );
+        let pct = |a: usize, n: usize| 100.0 * a as f64 / n as f64;
         for (k, r) in &rows {
             println!(
-                "{:<10} {:>8} {:>9} {:>9.1}% {:>8.1}%",
+                "{:<10} {:>8} {:>9} {:>9.1}% {:>8.1}% {:>11.1}% {:>15.1}%",
                 k.name(),
                 r.samples,
                 if k.expected_pass() { "pass" } else { "fail" },
-                100.0 * r.passed as f64 / r.samples as f64,
-                100.0 * r.correct as f64 / r.samples as f64
+                pct(r.passed, r.samples),
+                pct(r.correct, r.samples),
+                pct(r.oracle_passed, r.samples),
+                pct(r.agrees, r.samples)
             );
         }
-        let (n, c) = rows
-            .values()
-            .fold((0, 0), |a, r| (a.0 + r.samples, a.1 + r.correct));
+        let (n, c, o, a) = rows.values().fold((0, 0, 0, 0), |t, r| {
+            (
+                t.0 + r.samples,
+                t.1 + r.correct,
+                t.2 + r.oracle_passed,
+                t.3 + r.agrees,
+            )
+        });
         println!(
-            "{:<10} {:>8} {:>9} {:>10} {:>8.1}%",
+            "{:<10} {:>8} {:>9} {:>10} {:>8.1}% {:>11.1}% {:>15.1}%",
             "all",
             n,
             "",
             "",
-            100.0 * c as f64 / n as f64
+            pct(c, n),
+            pct(o, n),
+            pct(a, n)
         );
     }
     let verified: usize = rows.values().map(|r| r.samples).sum();

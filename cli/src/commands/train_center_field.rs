@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use foundobj_core::synth::objects::{list_samples, read_sample};
 use foundobj_models::center_field::train::{TrainParams, TrainSample, Trainer};
-use foundobj_models::center_field::{CenterField, CenterFieldConfig};
+use foundobj_models::center_field::{CenterField, CenterFieldConfig, FieldHead};
 use foundobj_models::device::DeviceSpec;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
@@ -21,6 +21,10 @@ pub struct Args {
     /// Network preset: `small` (CPU) or `full` (the reference sizes).
     #[arg(long, default_value = "small")]
     pub config: String,
+    /// Field head: `offset` (the reference's) or `gated-centre`; default: the preset's
+    /// (`small` → gated-centre, `full` → offset).
+    #[arg(long, value_parser = parse_head, conflicts_with = "resume")]
+    pub head: Option<FieldHead>,
     /// Total optimiser steps (a resumed run continues up to this count).
     #[arg(long)]
     pub steps: u64,
@@ -31,6 +35,10 @@ pub struct Args {
     /// Continue the run saved at --out (weights, optimiser moments, step count).
     #[arg(long)]
     pub resume: bool,
+    /// Start a fresh run from this checkpoint's weights wherever a tensor's name and shape
+    /// agree (for example a checkpoint of the offset head); the rest keep their initialisation.
+    #[arg(long, conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
     /// Samples per step.
     #[arg(long, default_value_t = 16)]
     pub batch_size: usize,
@@ -43,6 +51,10 @@ pub struct Args {
     /// Probability of elastic distortion per sample.
     #[arg(long, default_value_t = 0.8)]
     pub elastic_probability: f64,
+    /// Decay of the moving average of the weights written to `<out>.ema.safetensors` after
+    /// every step (the reference's 0.9999); 0 keeps none.
+    #[arg(long, default_value_t = 0.9999)]
+    pub ema_decay: f64,
     /// Seed of the initial weights and of the sample draws (step s draws from seed ⊕ s).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -60,6 +72,16 @@ pub struct Args {
     pub device: DeviceSpec,
 }
 
+fn parse_head(s: &str) -> Result<FieldHead, String> {
+    match s {
+        "offset" => Ok(FieldHead::Offset),
+        "gated-centre" => Ok(FieldHead::GatedCentre),
+        other => Err(format!(
+            "unknown head {other:?}: expected offset or gated-centre"
+        )),
+    }
+}
+
 fn save(
     tr: &Trainer,
     out: &Path,
@@ -74,6 +96,7 @@ fn save(
         "seed": args.seed,
         "step": tr.step,
         "data": args.data,
+        "init_from": args.init_from,
         "config": tr.net.config(),
         "train": tr.params,
         "elapsed_s": elapsed,
@@ -92,6 +115,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (0.0..=1.0).contains(&args.elastic_probability),
         "--elastic-probability {} is not in [0, 1]",
         args.elastic_probability
+    );
+    anyhow::ensure!(
+        (0.0..1.0).contains(&args.ema_decay),
+        "--ema-decay {} is not in [0, 1)",
+        args.ema_decay
     );
     anyhow::ensure!(args.threads > 0, "--threads must be at least 1");
     tch::set_num_threads(args.threads);
@@ -119,14 +147,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             elastic_probability: args.elastic_probability,
             ..Default::default()
         },
+        ema_decay: args.ema_decay,
         ..TrainParams::default()
     };
     let mut tr = if args.resume {
         Trainer::resume(&args.out, params, device)
             .with_context(|| format!("resuming from {}", args.out.display()))?
     } else {
-        let config = CenterFieldConfig::preset(&args.config)?;
-        Trainer::new(CenterField::new(config, args.seed, device)?, params)
+        let mut config = CenterFieldConfig::preset(&args.config)?;
+        if let Some(head) = args.head {
+            config.head = head;
+        }
+        let mut net = CenterField::new(config, args.seed, device)?;
+        if let Some(init) = &args.init_from {
+            let kept = net
+                .init_from(init)
+                .with_context(|| format!("initialising from {}", init.display()))?;
+            eprintln!(
+                "initialised from {}; {} tensors keep their fresh values: {}",
+                init.display(),
+                kept.len(),
+                kept.join(", ")
+            );
+        }
+        Trainer::new(net, params)?
     };
     let metrics = args
         .metrics

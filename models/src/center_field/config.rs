@@ -31,6 +31,33 @@ pub struct CenterFieldConfig {
     pub fourier_freqs: i64,
     /// Query points per cross-attention chunk (bounds memory; no effect on the result).
     pub query_chunk: i64,
+    /// How the head's outputs become the field `c(p)` (`offset`, the reference's).
+    pub head: FieldHead,
+}
+
+/// How the decoder's head turns its outputs into the field `c(p)`; verification, loss and
+/// targets are the same for both.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FieldHead {
+    /// The reference (REFERENCE §3.3): three outputs that are `c(p)` itself.
+    #[default]
+    Offset,
+    /// Four outputs, a centre `ĉ(p)` and a logit `s(p)`, with `c(p) = σ(s(p))·(p − ĉ(p))`. An
+    /// object's target is then a constant `ĉ` and a saturated gate, which a small decoder whose
+    /// output is a mixture of a few latent tokens represents far better than the linear
+    /// `p − centre`; background is `σ → 0`.
+    GatedCentre,
+}
+
+impl FieldHead {
+    /// Outputs of the head's last linear layer.
+    pub fn outputs(self) -> i64 {
+        match self {
+            FieldHead::Offset => 3,
+            FieldHead::GatedCentre => 4,
+        }
+    }
 }
 
 impl Default for CenterFieldConfig {
@@ -54,10 +81,12 @@ impl CenterFieldConfig {
             mlp_ratio: 4,
             fourier_freqs: 6,
             query_chunk: 4096,
+            head: FieldHead::Offset,
         }
     }
 
-    /// The CPU network: 16³ grid, channels 16/32/64, 128-wide decoder, 2 blocks, 4 heads.
+    /// The CPU network: 16³ grid, channels 16/32/64, 128-wide decoder, 2 blocks, 4 heads, and
+    /// the gated-centre head.
     pub fn small() -> Self {
         CenterFieldConfig {
             grid: 16,
@@ -67,6 +96,7 @@ impl CenterFieldConfig {
             width: 128,
             attention_blocks: 2,
             heads: 4,
+            head: FieldHead::GatedCentre,
             ..Self::full()
         }
     }

@@ -1,13 +1,14 @@
 //! The centre-field decoder (REFERENCE §3.3): latent tokens with a Fourier position embedding,
 //! self-attention blocks, cross-attention from Fourier-embedded query points with per-head
-//! RMS-normalised q/k (no residual, no FFN), and a LayerNorm → SiLU → Linear head to `c(p)`.
+//! RMS-normalised q/k (no residual, no FFN), and a LayerNorm → SiLU → Linear head to `c(p)`
+//! (directly, or through the gated centre of [`FieldHead::GatedCentre`]).
 
 use std::f64::consts::PI;
 
 use tch::nn;
 use tch::{Kind, Tensor};
 
-use super::CenterFieldConfig;
+use super::{CenterFieldConfig, FieldHead};
 
 /// `[x, sin(x·f), cos(x·f)]` with `f = 2^k·π`, `k = 0..freqs`, frequencies innermost per axis.
 #[derive(Debug)]
@@ -140,6 +141,7 @@ pub struct Decoder {
     to_out: nn::Linear,
     head_norm: nn::LayerNorm,
     head: nn::Linear,
+    field_head: FieldHead,
     width: i64,
     heads: i64,
     side: i64,
@@ -167,17 +169,19 @@ impl Decoder {
             k_norm: HeadRmsNorm::new(&cross / "k_norm", h, w / h),
             to_out: linear(&cross / "to_out", w, w),
             head_norm: nn::layer_norm(p / "head_norm", vec![w], Default::default()),
-            // Zero-initialised: a fresh network predicts c = 0, the background answer.
+            // Zero-initialised: a fresh offset head predicts c = 0, the background answer; a
+            // fresh gated head predicts the bounding-box centre behind a half-open gate.
             head: nn::linear(
                 p / "head",
                 w,
-                3,
+                config.head.outputs(),
                 nn::LinearConfig {
                     ws_init: nn::Init::Const(0.0),
                     bs_init: Some(nn::Init::Const(0.0)),
                     bias: true,
                 },
             ),
+            field_head: config.head,
             width: w,
             heads: h,
             side: config.latent_side(),
@@ -219,26 +223,55 @@ impl Decoder {
     pub fn query(&self, k: &Tensor, v: &Tensor, queries: &Tensor) -> Tensor {
         let (b, n, _) = queries.size3().expect("queries are [B, N, 3]");
         let dh = self.width / self.heads;
+        // `to_q ∘ query_embed` has no nonlinearity in between: one fused linear map costs a
+        // width² product less per query point.
+        let (weight, bias) = self.fused_query_projection();
         let chunks: Vec<Tensor> = (0..n)
             .step_by(self.query_chunk as usize)
             .map(|start| {
                 let len = self.query_chunk.min(n - start);
+                let points = queries.narrow(1, start, len);
                 let q = self
                     .fourier
-                    .embed(&queries.narrow(1, start, len))
-                    .apply(&self.query_embed)
-                    .apply(&self.to_q)
+                    .embed(&points)
+                    .linear(&weight, Some(&bias))
                     .view([b, len, self.heads, dh]);
-                attend(&self.q_norm.forward(&q), k, v)
+                let out = attend(&self.q_norm.forward(&q), k, v)
                     .apply(&self.to_out)
                     .apply(&self.head_norm)
                     .silu()
-                    .apply(&self.head)
+                    .apply(&self.head);
+                self.field(&points, &out)
             })
             .collect();
         if chunks.is_empty() {
             return Tensor::zeros([b, 0, 3], (Kind::Float, queries.device()));
         }
         Tensor::cat(&chunks, 1)
+    }
+
+    /// Weight and bias of `to_q(query_embed(x))` as one linear map.
+    fn fused_query_projection(&self) -> (Tensor, Tensor) {
+        let embed_bias = self
+            .query_embed
+            .bs
+            .as_ref()
+            .expect("query_embed has a bias");
+        let q_bias = self.to_q.bs.as_ref().expect("to_q has a bias");
+        let weight = self.to_q.ws.matmul(&self.query_embed.ws);
+        let bias = self.to_q.ws.matmul(embed_bias) + q_bias;
+        (weight, bias)
+    }
+
+    /// The field `c(p)` at `points [B, N, 3]` from the head's outputs `[B, N, outputs]`.
+    fn field(&self, points: &Tensor, out: &Tensor) -> Tensor {
+        match self.field_head {
+            FieldHead::Offset => out.shallow_clone(),
+            FieldHead::GatedCentre => {
+                let centre = out.narrow(-1, 0, 3);
+                let gate = out.narrow(-1, 3, 1).sigmoid();
+                (points - centre) * gate
+            }
+        }
     }
 }

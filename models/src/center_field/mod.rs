@@ -21,7 +21,7 @@ use std::path::Path;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-pub use config::CenterFieldConfig;
+pub use config::{CenterFieldConfig, FieldHead};
 pub use error::{CenterFieldError, Result};
 pub use verify::{Verification, VerifyParams};
 
@@ -51,16 +51,28 @@ impl CenterField {
     pub fn new(config: CenterFieldConfig, seed: u64, device: Device) -> Result<Self> {
         config.validate()?;
         tch::manual_seed(seed as i64);
+        Ok(Self::build(config, device))
+    }
+
+    /// A copy of this network with its own variables (libtorch's generator is not reseeded).
+    pub fn duplicate(&self) -> Result<Self> {
+        let mut copy = Self::build(self.config.clone(), self.device());
+        copy.vs.copy(&self.vs)?;
+        Ok(copy)
+    }
+
+    /// The variables and modules of a validated configuration.
+    fn build(config: CenterFieldConfig, device: Device) -> Self {
         let vs = nn::VarStore::new(device);
         let root = vs.root();
         let encoder = Encoder::new(&root, &config);
         let decoder = Decoder::new(&(&root / "decoder"), &config);
-        Ok(CenterField {
+        CenterField {
             vs,
             config,
             encoder,
             decoder,
-        })
+        }
     }
 
     /// Loads a checkpoint written by [`CenterField::save`] (its configuration comes from the
@@ -88,34 +100,57 @@ impl CenterField {
     /// `ss_enc_conv3d_16l8_fp16.safetensors`; fp16 is converted). Every encoder tensor must be
     /// present with the right shape; decoder tensors and `out_layer.*` in the file are ignored.
     pub fn load_encoder(&mut self, path: &Path) -> Result<()> {
+        self.copy_tensors(path, |name| !name.starts_with("decoder."), true)
+            .map(|_| ())
+    }
+
+    /// Overwrites every variable that `path` holds under the same name and shape (a warm
+    /// start from a checkpoint of another configuration, for example another head) and
+    /// returns the names of the variables left as they were.
+    pub fn init_from(&mut self, path: &Path) -> Result<Vec<String>> {
+        self.copy_tensors(path, |_| true, false)
+    }
+
+    /// Copies the selected variables from a safetensors file (converted to f32). `strict`:
+    /// a missing or differently shaped tensor is an error; otherwise it is skipped and named
+    /// in the result.
+    fn copy_tensors(
+        &mut self,
+        path: &Path,
+        select: impl Fn(&str) -> bool,
+        strict: bool,
+    ) -> Result<Vec<String>> {
         let file =
             Tensor::read_safetensors(path).map_err(|e| checkpoint_error(path, e.to_string()))?;
         let file: HashMap<String, Tensor> = file.into_iter().collect();
         let mut vars = self.vs.variables();
-        let mut names: Vec<&String> = vars.keys().filter(|n| !n.starts_with("decoder.")).collect();
+        let mut names: Vec<&String> = vars.keys().filter(|n| select(n)).collect();
         names.sort();
-        let mut missing = Vec::new();
+        let mut skipped = Vec::new();
         let mut updates = Vec::new();
         for name in names {
             match file.get(name) {
-                None => missing.push(name.clone()),
+                None => skipped.push(name.clone()),
                 Some(src) if src.size() != vars[name].size() => {
-                    return Err(checkpoint_error(
-                        path,
-                        format!(
-                            "tensor {name} has shape {:?}, the network expects {:?}",
-                            src.size(),
-                            vars[name].size()
-                        ),
-                    ));
+                    if strict {
+                        return Err(checkpoint_error(
+                            path,
+                            format!(
+                                "tensor {name} has shape {:?}, the network expects {:?}",
+                                src.size(),
+                                vars[name].size()
+                            ),
+                        ));
+                    }
+                    skipped.push(name.clone());
                 }
                 Some(src) => updates.push((name.clone(), src.shallow_clone())),
             }
         }
-        if !missing.is_empty() {
+        if strict && !skipped.is_empty() {
             return Err(checkpoint_error(
                 path,
-                format!("encoder tensors missing: {}", missing.join(", ")),
+                format!("encoder tensors missing: {}", skipped.join(", ")),
             ));
         }
         tch::no_grad(|| {
@@ -124,7 +159,7 @@ impl CenterField {
                 dst.copy_(&src.to_kind(Kind::Float).to_device(dst.device()));
             }
         });
-        Ok(())
+        Ok(skipped)
     }
 
     /// Writes every tensor (f32) and the configuration to a safetensors file.

@@ -36,6 +36,9 @@ pub struct TrainParams {
     pub max_points: usize,
     /// Augmentation.
     pub augment: AugmentParams,
+    /// Decay of the exponential moving average of the weights, updated after every step
+    /// (0.9999 in the reference); 0 keeps no average.
+    pub ema_decay: f64,
 }
 
 impl Default for TrainParams {
@@ -50,6 +53,7 @@ impl Default for TrainParams {
             batch_size: 40,
             max_points: 2048,
             augment: AugmentParams::default(),
+            ema_decay: 0.9999,
         }
     }
 }
@@ -176,26 +180,47 @@ pub struct Trainer {
     names: Vec<String>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
+    /// The moving average of the weights (when `params.ema_decay > 0`), saved beside the
+    /// checkpoint as a checkpoint of its own ([`ema_path`]).
+    pub ema: Option<CenterField>,
     /// Optimiser steps taken.
     pub step: u64,
 }
 
 impl Trainer {
-    /// A fresh optimiser for `net`.
-    pub fn new(net: CenterField, params: TrainParams) -> Self {
+    /// A fresh optimiser for `net`; the moving average starts at `net`'s weights.
+    pub fn new(net: CenterField, params: TrainParams) -> Result<Self> {
         let vars = net.var_store().variables();
         let mut names: Vec<String> = vars.keys().cloned().collect();
         names.sort();
         let m = names.iter().map(|n| vars[n].zeros_like()).collect();
         let v = names.iter().map(|n| vars[n].zeros_like()).collect();
-        Trainer {
+        let ema = if params.ema_decay > 0.0 {
+            Some(net.duplicate()?)
+        } else {
+            None
+        };
+        Ok(Trainer {
             net,
             params,
             names,
             m,
             v,
+            ema,
             step: 0,
-        }
+        })
+    }
+
+    /// `ema ← d·ema + (1 − d)·weights`.
+    fn update_average(&self) {
+        let Some(ema) = &self.ema else { return };
+        let d = self.params.ema_decay;
+        let weights = self.net.var_store().variables();
+        tch::no_grad(|| {
+            for (name, mut avg) in ema.var_store().variables() {
+                let _ = avg.g_mul_scalar_(d).g_add_(&(&weights[&name] * (1.0 - d)));
+            }
+        });
     }
 
     /// One optimiser step on `samples`.
@@ -261,6 +286,7 @@ impl Trainer {
                 let _ = p.g_sub_(&(update * lr));
             }
         });
+        self.update_average();
         let f = |t: &Tensor| f64::try_from(t).unwrap_or(f64::NAN);
         StepMetrics {
             loss: f(&loss),
@@ -270,10 +296,13 @@ impl Trainer {
         }
     }
 
-    /// Writes the network to `path` and the optimiser state to `path` with extension
-    /// `opt.safetensors` (moments and the step count).
+    /// Writes the network to `path`, the optimiser state to `path` with extension
+    /// `opt.safetensors` (moments and the step count) and the moving average to [`ema_path`].
     pub fn save(&self, path: &Path) -> Result<()> {
         self.net.save(path)?;
+        if let Some(ema) = &self.ema {
+            ema.save(&ema_path(path))?;
+        }
         let mut named: Vec<(String, Tensor)> = Vec::new();
         for (i, n) in self.names.iter().enumerate() {
             named.push((format!("m.{n}"), self.m[i].shallow_clone()));
@@ -283,10 +312,15 @@ impl Trainer {
         Tensor::write_safetensors(&named, optimiser_path(path)).map_err(CenterFieldError::Torch)
     }
 
-    /// Restores a run saved by [`Trainer::save`].
+    /// Restores a run saved by [`Trainer::save`]. A run saved without a moving average starts
+    /// one at the saved weights when `params.ema_decay > 0`.
     pub fn resume(path: &Path, params: TrainParams, device: Device) -> Result<Self> {
         let net = CenterField::load(path, device)?;
-        let mut tr = Trainer::new(net, params);
+        let mut tr = Trainer::new(net, params)?;
+        let average = ema_path(path);
+        if tr.ema.is_some() && average.exists() {
+            tr.ema = Some(CenterField::load(&average, device)?);
+        }
         let opt = optimiser_path(path);
         let state: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&opt)
             .map_err(|e| CenterFieldError::Checkpoint {
@@ -308,6 +342,12 @@ impl Trainer {
         tr.step = get("step")?.int64_value(&[0]) as u64;
         Ok(tr)
     }
+}
+
+/// Where [`Trainer::save`] puts the moving average of the weights for a checkpoint at `path`
+/// (a checkpoint that [`CenterField::load`] reads).
+pub fn ema_path(path: &Path) -> std::path::PathBuf {
+    path.with_extension("ema.safetensors")
 }
 
 /// Where [`Trainer::save`] puts the optimiser state for a checkpoint at `path`.

@@ -61,9 +61,9 @@ pub struct Verification {
     pub points: usize,
 }
 
-/// Centres `points` on their bounding-box centre and scales the longest side to 1 (no
-/// epsilon, as the reference). `None` when all points coincide (zero extent).
-pub fn normalise(points: &[[f32; 3]]) -> Option<Vec<[f32; 3]>> {
+/// The bounding-box centre and longest side of `points`; `None` when all points coincide
+/// (zero extent) or a coordinate is NaN.
+pub fn frame(points: &[[f32; 3]]) -> Option<([f32; 3], f32)> {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for p in points {
@@ -76,13 +76,46 @@ pub fn normalise(points: &[[f32; 3]]) -> Option<Vec<[f32; 3]>> {
     if scale.is_nan() || scale <= 0.0 {
         return None;
     }
-    let centre: [f32; 3] = std::array::from_fn(|a| (lo[a] + hi[a]) * 0.5);
+    Some((std::array::from_fn(|a| (lo[a] + hi[a]) * 0.5), scale))
+}
+
+/// Centres `points` on their bounding-box centre and scales the longest side to 1 (no
+/// epsilon, as the reference). `None` when all points coincide (zero extent).
+pub fn normalise(points: &[[f32; 3]]) -> Option<Vec<[f32; 3]>> {
+    let (centre, scale) = frame(points)?;
     Some(
         points
             .iter()
             .map(|p| std::array::from_fn(|a| (p[a] - centre[a]) / scale))
             .collect(),
     )
+}
+
+/// The verification of a candidate whose field is given in metric units (for example a
+/// training target, to measure what a perfect network would score): both are brought into
+/// the candidate's unit cube and judged by [`verdict`].
+pub fn verify_known_field(
+    points: &[[f32; 3]],
+    field: &[[f32; 3]],
+    params: &VerifyParams,
+) -> Result<Verification> {
+    if field.len() != points.len() {
+        return Err(CenterFieldError::Candidate {
+            index: 0,
+            problem: format!("{} field vectors for {} points", field.len(), points.len()),
+        });
+    }
+    let Some((_, scale)) = frame(points) else {
+        return Ok(Verification {
+            pass: false,
+            fraction: 0.0,
+            clusters: 0,
+            points: points.len(),
+        });
+    };
+    let unit = normalise(points).expect("the frame exists");
+    let field: Vec<[f32; 3]> = field.iter().map(|c| c.map(|v| v / scale)).collect();
+    verdict(&unit, &field, params)
 }
 
 /// The occupancy cell of a normalised point: `floor((p + 0.5)·grid)` clamped to `[0, grid)`.
