@@ -219,6 +219,15 @@ fn predict_without_padding_equals_the_padded_forward() {
     }
 }
 
+/// A tiny network with the reference's offset head.
+fn offset_net(seed: u64) -> CenterField {
+    let config = CenterFieldConfig {
+        head: FieldHead::Offset,
+        ..tiny()
+    };
+    CenterField::new(config, seed, Device::Cpu).unwrap()
+}
+
 /// Sets the head's last linear layer to zero weights and the given bias.
 fn set_head_bias(net: &CenterField, bias: &[f32]) {
     tch::no_grad(|| {
@@ -239,15 +248,7 @@ fn the_two_heads_turn_their_outputs_into_the_field() {
     let occ = Tensor::rand([2, 1, 8, 8, 8], (tch::Kind::Float, Device::Cpu)).round();
     let q = Tensor::rand([2, 20, 3], (tch::Kind::Float, Device::Cpu)) - 0.5;
     // Offset: the three outputs are c(p).
-    let offset = CenterField::new(
-        CenterFieldConfig {
-            head: FieldHead::Offset,
-            ..tiny()
-        },
-        1,
-        Device::Cpu,
-    )
-    .unwrap();
+    let offset = offset_net(1);
     set_head_bias(&offset, &[0.1, -0.2, 0.3]);
     let c = tch::no_grad(|| offset.forward(&occ, &q));
     let want = Tensor::from_slice(&[0.1f32, -0.2, 0.3]).expand([2, 20, 3], false);
@@ -266,15 +267,7 @@ fn the_two_heads_turn_their_outputs_into_the_field() {
 fn init_from_copies_every_tensor_of_matching_name_and_shape() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("offset.safetensors");
-    let offset = CenterField::new(
-        CenterFieldConfig {
-            head: FieldHead::Offset,
-            ..tiny()
-        },
-        8,
-        Device::Cpu,
-    )
-    .unwrap();
+    let offset = offset_net(8);
     offset.save(&path).unwrap();
     let mut gated = CenterField::new(tiny(), 9, Device::Cpu).unwrap();
     let kept = gated.init_from(&path).unwrap();
