@@ -99,6 +99,7 @@ fn dump(dir: &Path, name: &str, points: &[[f64; 3]], eps: f64, min_samples: usiz
         .iter()
         .map(|p| format!("{:?} {:?} {:?}\n", p[0], p[1], p[2]))
         .collect();
+    std::fs::create_dir_all(dir).unwrap();
     let path = dir.join(format!("{name}.eps{eps}_min{min_samples}.txt"));
     std::fs::write(&path, text).unwrap();
     eprintln!("wrote {}", path.display());

@@ -4,9 +4,16 @@
 //! `small` uses the shipped checkpoint when it exists (so the gate opens and DBSCAN runs as
 //! in use), `full` random weights with a random head (TRELLIS encoder shapes; no trained
 //! decoder exists). One libtorch thread unless `FOUNDOBJ_BENCH_THREADS` says otherwise.
+//!
+//! Set `FOUNDOBJ_CF_DUMP=<dir>` to write the 16 candidates (`candidate_NN.txt`, `x y z` per
+//! line, exact round-trip decimals) and the `small` network's verdicts (`verdicts.txt`, `pass
+//! clusters` per line) for timing the PyTorch statement of the same network on the same points
+//! (`scripts/bench-reference.sh`).
 
 // `criterion_group!` generates an undocumented public function.
 #![allow(missing_docs)]
+
+use std::path::Path;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use foundobj_core::synth::objects::{ObjectDataParams, SampleKind, generate_object_samples};
@@ -45,6 +52,25 @@ fn network(name: &str) -> CenterField {
     net
 }
 
+fn dump(dir: &Path, cands: &[Vec<[f32; 3]>], net: &CenterField) {
+    std::fs::create_dir_all(dir).expect("dump dir");
+    for (i, c) in cands.iter().enumerate() {
+        let text: String = c
+            .iter()
+            .map(|p| format!("{} {} {}\n", p[0], p[1], p[2]))
+            .collect();
+        std::fs::write(dir.join(format!("candidate_{i:02}.txt")), text).expect("dump");
+    }
+    let refs: Vec<&[[f32; 3]]> = cands.iter().map(Vec::as_slice).collect();
+    let verdicts: String = net
+        .verify_batch(&refs)
+        .unwrap()
+        .iter()
+        .map(|v| format!("{} {}\n", v.pass, v.clusters))
+        .collect();
+    std::fs::write(dir.join("verdicts.txt"), verdicts).expect("dump");
+}
+
 fn bench(c: &mut Criterion) {
     let threads = std::env::var("FOUNDOBJ_BENCH_THREADS")
         .ok()
@@ -53,6 +79,9 @@ fn bench(c: &mut Criterion) {
     tch::set_num_threads(threads);
     let cands = candidates(16);
     let mean = cands.iter().map(Vec::len).sum::<usize>() / cands.len();
+    if let Some(dir) = std::env::var_os("FOUNDOBJ_CF_DUMP") {
+        dump(Path::new(&dir), &cands, &network("small"));
+    }
     let mut group = c.benchmark_group(format!("center_field_verify_{threads}thr_{mean}pts"));
     group.sample_size(10);
     for name in ["small", "full"] {

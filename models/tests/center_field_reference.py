@@ -150,8 +150,9 @@ class Cross(nn.Module):
 
 
 class Decoder(nn.Module):
-    def __init__(self, c, w, heads, blocks, ratio, freqs, side):
+    def __init__(self, c, w, heads, blocks, ratio, freqs, side, head="offset"):
         super().__init__()
+        self.gated = head == "gated-centre"
         fd = 3 + 6 * freqs
         self.heads, self.side = heads, side
         self.fourier = FourierEmbedder(freqs)
@@ -161,7 +162,7 @@ class Decoder(nn.Module):
         self.query_embed = nn.Linear(fd, w)
         self.cross = Cross(w, heads)
         self.head_norm = nn.LayerNorm(w)
-        self.head = nn.Linear(w, 3)
+        self.head = nn.Linear(w, 4 if self.gated else 3)
 
     def forward(self, latent, queries):
         b, c = latent.shape[:2]
@@ -180,7 +181,10 @@ class Decoder(nn.Module):
         q = self.cross.q_norm(q)
         h = F.scaled_dot_product_attention(q.transpose(1, 2), k.transpose(1, 2), v.transpose(1, 2))
         h = self.cross.to_out(h.transpose(1, 2).reshape(b, n, w))
-        return self.head(F.silu(self.head_norm(h)))
+        out = self.head(F.silu(self.head_norm(h)))
+        if self.gated:  # c(p) = sigmoid(s) * (p - centre)
+            return torch.sigmoid(out[..., 3:]) * (queries - out[..., :3])
+        return out
 
 
 class CenterField(nn.Module):
@@ -189,18 +193,24 @@ class CenterField(nn.Module):
         ch = cfg["channels"]
         self.encoder = SparseStructureEncoder(ch, cfg["blocks_per_level"], cfg["middle_blocks"], cfg["channel_norm_eps"])
         side = cfg["grid"] >> (len(ch) - 1)
-        self.decoder = Decoder(ch[-1], cfg["width"], cfg["heads"], cfg["attention_blocks"], cfg["mlp_ratio"], cfg["fourier_freqs"], side)
+        self.decoder = Decoder(ch[-1], cfg["width"], cfg["heads"], cfg["attention_blocks"], cfg["mlp_ratio"], cfg["fourier_freqs"], side, cfg.get("head", "offset"))
 
     def forward(self, occ, queries):
         return self.decoder(self.encoder(occ), queries)
 
 
-def main():
-    weights, meta = read_safetensors(sys.argv[1])
+def load(path):
+    """The network of a foundobj centre-field checkpoint (config from its metadata)."""
+    weights, meta = read_safetensors(path)
     cfg = json.loads(meta["center_field_config"])
     net = CenterField(cfg)
     state = {("decoder." + k[len("decoder."):] if k.startswith("decoder.") else "encoder." + k): v for k, v in weights.items()}
     net.load_state_dict(state, strict=True)
+    return net
+
+
+def main():
+    net = load(sys.argv[1])
     inputs, _ = read_safetensors(sys.argv[2])
     with torch.no_grad():
         out = net(inputs["occupancy"], inputs["queries"]).float().contiguous()

@@ -1,11 +1,12 @@
 //! The centre field's tensor layout against a PyTorch statement of the same module
-//! (`center_field_reference.py`, run with the torch of the project's setup venv), and loading
+//! (`center_field_reference.py`, run with the torch of the project's setup venv; both heads,
+//! so `scripts/bench-reference.sh` times the shipped network exactly), and loading
 //! a file with TRELLIS's encoder names and shapes (fp16) into the `full` network.
 
 use std::path::PathBuf;
 use std::process::Command;
 
-use foundobj_models::center_field::{CenterField, CenterFieldConfig};
+use foundobj_models::center_field::{CenterField, CenterFieldConfig, FieldHead};
 use tch::{Device, Kind, Tensor};
 
 fn venv_python() -> PathBuf {
@@ -38,6 +39,12 @@ fn randomise(net: &CenterField, seed: i64) {
 
 #[test]
 fn forward_matches_pytorch_to_1e4() {
+    for head in [FieldHead::Offset, FieldHead::GatedCentre] {
+        forward_matches_pytorch(head);
+    }
+}
+
+fn forward_matches_pytorch(head: FieldHead) {
     // The full layout (3 levels, 2 residual blocks each, 2 middle blocks → TRELLIS's names
     // blocks.0..7, middle_block.0..1) at reduced widths so the test stays fast.
     let config = CenterFieldConfig {
@@ -47,6 +54,7 @@ fn forward_matches_pytorch_to_1e4() {
         heads: 4,
         attention_blocks: 2,
         query_chunk: 50,
+        head,
         ..CenterFieldConfig::full()
     };
     let net = CenterField::new(config, 11, Device::Cpu).unwrap();
@@ -96,7 +104,7 @@ fn forward_matches_pytorch_to_1e4() {
         .fold(0.0f32, f32::max);
     assert!(
         worst < 1e-4,
-        "max |ours − PyTorch| = {worst} (max |c| = {scale})"
+        "{head:?}: max |ours − PyTorch| = {worst} (max |c| = {scale})"
     );
 }
 

@@ -148,6 +148,13 @@ pub struct Decoder {
     query_chunk: i64,
 }
 
+/// The fused query projection `to_q ∘ query_embed` of a [`Decoder`] (see
+/// [`Decoder::query_projection`]): recompute it after the weights change.
+pub struct QueryProjection {
+    weight: Tensor,
+    bias: Tensor,
+}
+
 impl Decoder {
     /// Creates the decoder's variables under `p`.
     pub fn new(p: &nn::Path, config: &CenterFieldConfig) -> Self {
@@ -221,11 +228,19 @@ impl Decoder {
 
     /// The field at `queries [B, N, 3]` given the keys and values of [`Decoder::keys_values`].
     pub fn query(&self, k: &Tensor, v: &Tensor, queries: &Tensor) -> Tensor {
+        self.query_with(&self.query_projection(), k, v, queries)
+    }
+
+    /// [`Decoder::query`] with a [`QueryProjection`] computed once for many calls.
+    pub fn query_with(
+        &self,
+        projection: &QueryProjection,
+        k: &Tensor,
+        v: &Tensor,
+        queries: &Tensor,
+    ) -> Tensor {
         let (b, n, _) = queries.size3().expect("queries are [B, N, 3]");
         let dh = self.width / self.heads;
-        // `to_q ∘ query_embed` has no nonlinearity in between: one fused linear map costs a
-        // width² product less per query point.
-        let (weight, bias) = self.fused_query_projection();
         let chunks: Vec<Tensor> = (0..n)
             .step_by(self.query_chunk as usize)
             .map(|start| {
@@ -234,7 +249,7 @@ impl Decoder {
                 let q = self
                     .fourier
                     .embed(&points)
-                    .linear(&weight, Some(&bias))
+                    .linear(&projection.weight, Some(&projection.bias))
                     .view([b, len, self.heads, dh]);
                 let out = attend(&self.q_norm.forward(&q), k, v)
                     .apply(&self.to_out)
@@ -250,17 +265,19 @@ impl Decoder {
         Tensor::cat(&chunks, 1)
     }
 
-    /// Weight and bias of `to_q(query_embed(x))` as one linear map.
-    fn fused_query_projection(&self) -> (Tensor, Tensor) {
+    /// `to_q ∘ query_embed` as one linear map. There is no nonlinearity between the two
+    /// layers, so the fused map costs a width² product less per query point.
+    pub fn query_projection(&self) -> QueryProjection {
         let embed_bias = self
             .query_embed
             .bs
             .as_ref()
             .expect("query_embed has a bias");
         let q_bias = self.to_q.bs.as_ref().expect("to_q has a bias");
-        let weight = self.to_q.ws.matmul(&self.query_embed.ws);
-        let bias = self.to_q.ws.matmul(embed_bias) + q_bias;
-        (weight, bias)
+        QueryProjection {
+            weight: self.to_q.ws.matmul(&self.query_embed.ws),
+            bias: self.to_q.ws.matmul(embed_bias) + q_bias,
+        }
     }
 
     /// The field `c(p)` at `points [B, N, 3]` from the head's outputs `[B, N, outputs]`.

@@ -61,6 +61,19 @@ pub struct Verification {
     pub points: usize,
 }
 
+impl Verification {
+    /// The verdict on a candidate of `points` points that failed before clustering (the
+    /// gate, or zero extent).
+    pub fn failed(points: usize) -> Self {
+        Verification {
+            pass: false,
+            fraction: 0.0,
+            clusters: 0,
+            points,
+        }
+    }
+}
+
 /// The bounding-box centre and longest side of `points`; `None` when all points coincide
 /// (zero extent) or a coordinate is NaN.
 pub fn frame(points: &[[f32; 3]]) -> Option<([f32; 3], f32)> {
@@ -82,13 +95,15 @@ pub fn frame(points: &[[f32; 3]]) -> Option<([f32; 3], f32)> {
 /// Centres `points` on their bounding-box centre and scales the longest side to 1 (no
 /// epsilon, as the reference). `None` when all points coincide (zero extent).
 pub fn normalise(points: &[[f32; 3]]) -> Option<Vec<[f32; 3]>> {
-    let (centre, scale) = frame(points)?;
-    Some(
-        points
-            .iter()
-            .map(|p| std::array::from_fn(|a| (p[a] - centre[a]) / scale))
-            .collect(),
-    )
+    frame(points).map(|(centre, scale)| to_unit(points, centre, scale))
+}
+
+/// `points` centred on `centre` and divided by `scale` (a [`frame`]).
+fn to_unit(points: &[[f32; 3]], centre: [f32; 3], scale: f32) -> Vec<[f32; 3]> {
+    points
+        .iter()
+        .map(|p| std::array::from_fn(|a| (p[a] - centre[a]) / scale))
+        .collect()
 }
 
 /// The verification of a candidate whose field is given in metric units (for example a
@@ -105,15 +120,10 @@ pub fn verify_known_field(
             problem: format!("{} field vectors for {} points", field.len(), points.len()),
         });
     }
-    let Some((_, scale)) = frame(points) else {
-        return Ok(Verification {
-            pass: false,
-            fraction: 0.0,
-            clusters: 0,
-            points: points.len(),
-        });
+    let Some((centre, scale)) = frame(points) else {
+        return Ok(Verification::failed(points.len()));
     };
-    let unit = normalise(points).expect("the frame exists");
+    let unit = to_unit(points, centre, scale);
     let field: Vec<[f32; 3]> = field.iter().map(|c| c.map(|v| v / scale)).collect();
     verdict(&unit, &field, params)
 }
@@ -148,12 +158,7 @@ pub fn verdict(
         .filter(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() > params.gate_norm)
         .count();
     if strong <= params.gate_min_points {
-        return Ok(Verification {
-            pass: false,
-            fraction: 0.0,
-            clusters: 0,
-            points: n,
-        });
+        return Ok(Verification::failed(n));
     }
     let moved: Vec<[f32; 3]> = points
         .iter()
@@ -184,6 +189,7 @@ impl CenterField {
             let (k, v) = self
                 .decoder
                 .keys_values(&self.encode(&occ.to_device(device)));
+            let projection = self.decoder.query_projection();
             sets.iter()
                 .enumerate()
                 .map(|(i, set)| {
@@ -194,7 +200,7 @@ impl CenterField {
                     let i = i as i64;
                     let out = self
                         .decoder
-                        .query(&k.narrow(0, i, 1), &v.narrow(0, i, 1), &q)
+                        .query_with(&projection, &k.narrow(0, i, 1), &v.narrow(0, i, 1), &q)
                         .to_kind(Kind::Float)
                         .to_device(tch::Device::Cpu)
                         .contiguous()
@@ -240,12 +246,7 @@ impl CenterField {
         order.sort_by_key(|&i| candidates[i].len());
         for (i, n) in normalised.iter().enumerate() {
             if n.is_none() {
-                out[i] = Some(Verification {
-                    pass: false,
-                    fraction: 0.0,
-                    clusters: 0,
-                    points: candidates[i].len(),
-                });
+                out[i] = Some(Verification::failed(candidates[i].len()));
             }
         }
         let live: Vec<usize> = order
