@@ -1,5 +1,6 @@
 //! Geometric verification per candidate (normalise, occupancy, forward, gate, DBSCAN) for the
-//! `small` and `full` networks at batch 1 and 16, on synthetic object scans.
+//! `small` and `full` networks at batch 1 and 16, on synthetic object scans, and the network
+//! alone (`<name>_field`: occupancy and forward at batch 16, no gate or DBSCAN).
 //!
 //! `small` uses the shipped checkpoint when it exists (so the gate opens and DBSCAN runs as
 //! in use), `full` random weights with a random head (TRELLIS encoder shapes; no trained
@@ -17,6 +18,7 @@ use std::path::Path;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use foundobj_core::synth::objects::{ObjectDataParams, SampleKind, generate_object_samples};
+use foundobj_models::center_field::verify::normalise;
 use foundobj_models::center_field::{CenterField, CenterFieldConfig, default_checkpoint};
 use tch::{Device, Kind, Tensor};
 
@@ -93,6 +95,16 @@ fn bench(c: &mut Criterion) {
                 b.iter(|| net.verify_batch(refs).unwrap())
             });
         }
+        // The network alone (occupancy and forward of normalised sets, no gate or DBSCAN),
+        // the part to set beside PyTorch's.
+        let unit: Vec<Vec<[f32; 3]>> = cands.iter().map(|c| normalise(c).unwrap()).collect();
+        let sets: Vec<&[[f32; 3]]> = unit.iter().map(Vec::as_slice).collect();
+        group.throughput(Throughput::Elements(sets.len() as u64));
+        group.bench_with_input(
+            BenchmarkId::new(format!("{name}_field"), 16),
+            &sets,
+            |b, s| b.iter(|| net.predict(s)),
+        );
     }
     group.finish();
 }

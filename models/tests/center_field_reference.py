@@ -164,19 +164,24 @@ class Decoder(nn.Module):
         self.head_norm = nn.LayerNorm(w)
         self.head = nn.Linear(w, 4 if self.gated else 3)
 
-    def forward(self, latent, queries):
-        b, c = latent.shape[:2]
+    def keys_values(self, latent):
+        """latent [B, C, S, S, S] -> the cross-attention's normalised keys and values [B, S^3, H, dh]."""
+        b = latent.shape[0]
         s = self.side
         r = (torch.arange(s).float() + 0.5) / s - 0.5
         centres = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), -1).view(-1, 3)
         x = self.latent_proj(latent.flatten(2).transpose(1, 2)) + self.latent_pos(self.fourier(centres))
         for blk in self.blocks:
             x = blk(x)
-        w = x.shape[-1]
-        dh = w // self.heads
+        dh = x.shape[-1] // self.heads
         kv = self.cross.to_kv(x).view(b, -1, 2, self.heads, dh)
-        k, v = self.cross.k_norm(kv[:, :, 0]), kv[:, :, 1]
-        n = queries.shape[1]
+        return self.cross.k_norm(kv[:, :, 0]), kv[:, :, 1]
+
+    def query(self, k, v, queries):
+        """The field at queries [B, N, 3], each attending to its own sample's keys and values."""
+        b, n = queries.shape[:2]
+        w = self.cross.to_q.out_features
+        dh = w // self.heads
         q = self.cross.to_q(self.query_embed(self.fourier(queries))).view(b, n, self.heads, dh)
         q = self.cross.q_norm(q)
         h = F.scaled_dot_product_attention(q.transpose(1, 2), k.transpose(1, 2), v.transpose(1, 2))
@@ -185,6 +190,9 @@ class Decoder(nn.Module):
         if self.gated:  # c(p) = sigmoid(s) * (p - centre)
             return torch.sigmoid(out[..., 3:]) * (queries - out[..., :3])
         return out
+
+    def forward(self, latent, queries):
+        return self.query(*self.keys_values(latent), queries)
 
 
 class CenterField(nn.Module):

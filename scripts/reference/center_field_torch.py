@@ -17,7 +17,6 @@ import time
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from sklearn.cluster import DBSCAN
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "models" / "tests"))
@@ -39,42 +38,22 @@ def occupancy(sets, grid):
     return torch.from_numpy(occ)
 
 
-def keys_values(dec, latent):
-    b = latent.shape[0]
-    s = dec.side
-    r = (torch.arange(s).float() + 0.5) / s - 0.5
-    centres = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), -1).view(-1, 3)
-    x = dec.latent_proj(latent.flatten(2).transpose(1, 2)) + dec.latent_pos(dec.fourier(centres))
-    for blk in dec.blocks:
-        x = blk(x)
-    dh = x.shape[-1] // dec.heads
-    kv = dec.cross.to_kv(x).view(b, -1, 2, dec.heads, dh)
-    return dec.cross.k_norm(kv[:, :, 0]), kv[:, :, 1]
-
-
-def field(dec, k, v, queries):
-    n, w = queries.shape[1], dec.cross.to_q.out_features
-    dh = w // dec.heads
-    q = dec.cross.q_norm(dec.cross.to_q(dec.query_embed(dec.fourier(queries))).view(1, n, dec.heads, dh))
-    h = F.scaled_dot_product_attention(q.transpose(1, 2), k.transpose(1, 2), v.transpose(1, 2))
-    out = dec.head(F.silu(dec.head_norm(dec.cross.to_out(h.transpose(1, 2).reshape(1, n, w)))))
-    if dec.gated:
-        return torch.sigmoid(out[..., 3:]) * (queries - out[..., :3])
-    return out
-
-
-def verify(net, grid, candidates):
+def verify(net, grid, candidates, clock=None):
+    """Verdicts `(pass, clusters)`; adds the seconds spent in DBSCAN to `clock[0]`."""
     sets = [normalise(c) for c in candidates]
     verdicts = []
     with torch.no_grad():
-        k, v = keys_values(net.decoder, net.encoder(occupancy(sets, grid)))
+        k, v = net.decoder.keys_values(net.encoder(occupancy(sets, grid)))
         for i, p in enumerate(sets):
-            c = field(net.decoder, k[i : i + 1], v[i : i + 1], torch.from_numpy(p)[None])[0].numpy()
+            c = net.decoder.query(k[i : i + 1], v[i : i + 1], torch.from_numpy(p)[None])[0].numpy()
             if int((np.linalg.norm(c, axis=1) > GATE_NORM).sum()) <= GATE_POINTS:
                 verdicts.append((False, 0))
                 continue
             n = len(p)
+            t = time.perf_counter()
             labels = DBSCAN(eps=EPS, min_samples=max(math.floor(FRACTION * n), FLOOR), algorithm="kd_tree").fit(p - c).labels_
+            if clock is not None:
+                clock[0] += time.perf_counter() - t
             clusters = int(labels.max()) + 1
             verdicts.append((clusters == 1, clusters))
     return verdicts
@@ -93,13 +72,16 @@ def main():
     print(f"== PyTorch {torch.__version__} + scikit-learn, {threads} thread(s), {mean} points per candidate")
     for batch in (1, len(candidates)):
         verify(net, grid, candidates[:batch])  # warm-up
-        times = []
+        times, dbscan = [], []
         for _ in range(10):
+            clock = [0.0]
             t = time.perf_counter()
-            verify(net, grid, candidates[:batch])
+            verify(net, grid, candidates[:batch], clock)
             times.append(time.perf_counter() - t)
-        ms = 1e3 * float(np.median(times))
-        print(f"batch {batch}: median {ms:.1f} ms per batch, {ms / batch:.2f} ms per candidate")
+            dbscan.append(clock[0])
+        ms, db = 1e3 * float(np.median(times)), 1e3 * float(np.median(dbscan))
+        print(f"batch {batch}: median {ms:.1f} ms per batch, {ms / batch:.2f} ms per candidate "
+              f"(DBSCAN {db / batch:.2f}, the rest {(ms - db) / batch:.2f})")
     verdicts = verify(net, grid, candidates)
     same = sum((str(p).lower() == r[0] and str(c) == r[1]) for (p, c), r in zip(verdicts, rust))
     print(f"verdicts (pass, clusters) equal to the Rust bench's: {same}/{len(candidates)}")
