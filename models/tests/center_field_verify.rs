@@ -4,7 +4,7 @@ use foundobj_models::center_field::verify::{normalise, verdict};
 use foundobj_models::center_field::{
     CenterField, CenterFieldConfig, CenterFieldError, FieldHead, VerifyParams,
 };
-use tch::{Device, Tensor};
+use tch::{Device, Kind, Tensor};
 
 fn tiny() -> CenterFieldConfig {
     CenterFieldConfig {
@@ -283,4 +283,47 @@ fn init_from_copies_every_tensor_of_matching_name_and_shape() {
         gated.init_from(&dir.path().join("missing.safetensors")),
         Err(CenterFieldError::Checkpoint { .. })
     ));
+}
+
+#[test]
+fn a_warm_start_into_a_deeper_network_keeps_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("shallow.safetensors");
+    let shallow = CenterField::new(tiny(), 3, Device::Cpu).unwrap();
+    // Trained-looking weights: every residual branch and the head non-zero.
+    tch::manual_seed(4);
+    tch::no_grad(|| {
+        for (_, mut v) in shallow.var_store().variables() {
+            v.copy_(&(Tensor::randn(v.size(), (Kind::Float, Device::Cpu)) * 0.3));
+        }
+    });
+    shallow.save(&path).unwrap();
+    let deeper_config = CenterFieldConfig {
+        attention_blocks: 3,
+        middle_blocks: 2,
+        ..tiny()
+    };
+    let mut deeper = CenterField::new(deeper_config, 5, Device::Cpu).unwrap();
+    let kept = deeper.init_from(&path).unwrap();
+    assert!(
+        kept.iter().all(|n| n.starts_with("decoder.blocks.1.")
+            || n.starts_with("decoder.blocks.2.")
+            || n.starts_with("middle_block.1.")),
+        "{kept:?}"
+    );
+    assert_eq!(kept.len(), 2 * 8 + 8, "{kept:?}");
+    let occ = Tensor::rand([2, 1, 8, 8, 8], (Kind::Float, Device::Cpu))
+        .gt(0.6)
+        .to_kind(Kind::Float);
+    let queries = Tensor::rand([2, 40, 3], (Kind::Float, Device::Cpu)) - 0.5;
+    let (a, b) = tch::no_grad(|| {
+        (
+            shallow.forward(&occ, &queries),
+            deeper.forward(&occ, &queries),
+        )
+    });
+    let scale = f64::try_from(a.abs().max()).unwrap();
+    assert!(scale > 1e-3, "degenerate field (max |c| = {scale})");
+    let d = f64::try_from((&a - &b).abs().max()).unwrap();
+    assert!(d < 1e-6, "the new blocks changed the field by {d}");
 }

@@ -25,6 +25,14 @@ pub struct Args {
     /// (`small` → gated-centre, `full` → offset).
     #[arg(long, value_parser = parse_head, conflicts_with = "resume")]
     pub head: Option<FieldHead>,
+    /// Self-attention blocks of the decoder; default: the preset's (`small` 2, `full` 3). New
+    /// blocks start as the identity, so `--init-from` a shallower checkpoint keeps its field.
+    #[arg(long, conflicts_with = "resume")]
+    pub attention_blocks: Option<usize>,
+    /// Residual blocks of the encoder's middle block; default: the preset's (`small` 1,
+    /// `full` 2). New blocks start as the identity, as with --attention-blocks.
+    #[arg(long, conflicts_with = "resume")]
+    pub middle_blocks: Option<usize>,
     /// Total optimiser steps (a resumed run continues up to this count).
     #[arg(long)]
     pub steps: u64,
@@ -157,6 +165,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut config = CenterFieldConfig::preset(&args.config)?;
         if let Some(head) = args.head {
             config.head = head;
+        }
+        if let Some(n) = args.attention_blocks {
+            config.attention_blocks = n;
+        }
+        if let Some(n) = args.middle_blocks {
+            config.middle_blocks = n;
         }
         let mut net = CenterField::new(config, args.seed, device)?;
         if let Some(init) = &args.init_from {

@@ -68,6 +68,20 @@ fn linear(p: nn::Path, i: i64, o: i64) -> nn::Linear {
     nn::linear(p, i, o, Default::default())
 }
 
+/// A linear layer whose weight and bias start at zero.
+fn zero_linear(p: nn::Path, i: i64, o: i64) -> nn::Linear {
+    nn::linear(
+        p,
+        i,
+        o,
+        nn::LinearConfig {
+            ws_init: nn::Init::Const(0.0),
+            bs_init: Some(nn::Init::Const(0.0)),
+            bias: true,
+        },
+    )
+}
+
 /// Attention of `q [B, N, H, dh]` over `k, v [B, T, H, dh]` → `[B, N, H·dh]`.
 fn attend(q: &Tensor, k: &Tensor, v: &Tensor) -> Tensor {
     let (b, n, h, dh) = q.size4().expect("q is [B, N, H, dh]");
@@ -97,12 +111,15 @@ struct TransformerBlock {
 }
 
 impl TransformerBlock {
+    /// The residual branches' last layers (`to_out`, `fc2`) start at zero, like the encoder's
+    /// `conv2`: a fresh block is the identity, so a warm start into a deeper decoder begins
+    /// with exactly the source network's field.
     fn new(p: nn::Path, width: i64, heads: i64, hidden: i64) -> Self {
         TransformerBlock {
             to_qkv: linear(&p / "attn" / "to_qkv", width, 3 * width),
-            to_out: linear(&p / "attn" / "to_out", width, width),
+            to_out: zero_linear(&p / "attn" / "to_out", width, width),
             fc1: linear(&p / "mlp" / "fc1", width, hidden),
-            fc2: linear(&p / "mlp" / "fc2", hidden, width),
+            fc2: zero_linear(&p / "mlp" / "fc2", hidden, width),
             width,
             heads,
         }
@@ -178,16 +195,7 @@ impl Decoder {
             head_norm: nn::layer_norm(p / "head_norm", vec![w], Default::default()),
             // Zero-initialised: a fresh offset head predicts c = 0, the background answer; a
             // fresh gated head predicts the bounding-box centre behind a half-open gate.
-            head: nn::linear(
-                p / "head",
-                w,
-                config.head.outputs(),
-                nn::LinearConfig {
-                    ws_init: nn::Init::Const(0.0),
-                    bs_init: Some(nn::Init::Const(0.0)),
-                    bias: true,
-                },
-            ),
+            head: zero_linear(p / "head", w, config.head.outputs()),
             field_head: config.head,
             width: w,
             heads: h,
