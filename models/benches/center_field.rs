@@ -81,13 +81,17 @@ fn bench(c: &mut Criterion) {
     tch::set_num_threads(threads);
     let cands = candidates(16);
     let mean = cands.iter().map(Vec::len).sum::<usize>() / cands.len();
-    if let Some(dir) = std::env::var_os("FOUNDOBJ_CF_DUMP") {
-        dump(Path::new(&dir), &cands, &network("small"));
-    }
+    // The network alone (occupancy and forward of normalised sets, no gate or DBSCAN), the
+    // part to set beside PyTorch's.
+    let unit: Vec<Vec<[f32; 3]>> = cands.iter().map(|c| normalise(c).unwrap()).collect();
+    let sets: Vec<&[[f32; 3]]> = unit.iter().map(Vec::as_slice).collect();
     let mut group = c.benchmark_group(format!("center_field_verify_{threads}thr_{mean}pts"));
     group.sample_size(10);
     for name in ["small", "full"] {
         let net = network(name);
+        if let (Some(dir), "small") = (std::env::var_os("FOUNDOBJ_CF_DUMP"), name) {
+            dump(Path::new(&dir), &cands, &net);
+        }
         for batch in [1usize, 16] {
             let refs: Vec<&[[f32; 3]]> = cands[..batch].iter().map(Vec::as_slice).collect();
             group.throughput(Throughput::Elements(batch as u64));
@@ -95,10 +99,6 @@ fn bench(c: &mut Criterion) {
                 b.iter(|| net.verify_batch(refs).unwrap())
             });
         }
-        // The network alone (occupancy and forward of normalised sets, no gate or DBSCAN),
-        // the part to set beside PyTorch's.
-        let unit: Vec<Vec<[f32; 3]>> = cands.iter().map(|c| normalise(c).unwrap()).collect();
-        let sets: Vec<&[[f32; 3]]> = unit.iter().map(Vec::as_slice).collect();
         group.throughput(Throughput::Elements(sets.len() as u64));
         group.bench_with_input(
             BenchmarkId::new(format!("{name}_field"), 16),
