@@ -327,3 +327,28 @@ fn a_warm_start_into_a_deeper_network_keeps_the_field() {
     let d = f64::try_from((&a - &b).abs().max()).unwrap();
     assert!(d < 1e-6, "the new blocks changed the field by {d}");
 }
+
+#[test]
+fn a_warm_start_into_a_finer_grid_copies_every_weight() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("coarse.safetensors");
+    let coarse = CenterField::new(tiny(), 3, Device::Cpu).unwrap();
+    coarse.save(&path).unwrap();
+    let finer_config = CenterFieldConfig { grid: 12, ..tiny() };
+    let mut finer = CenterField::new(finer_config, 5, Device::Cpu).unwrap();
+    let kept = finer.init_from(&path).unwrap();
+    assert!(kept.is_empty(), "{kept:?} kept their fresh values");
+    let src = coarse.var_store().variables();
+    for (name, v) in finer.var_store().variables() {
+        let d = f64::try_from((&v - &src[&name]).abs().max()).unwrap();
+        assert_eq!(d, 0.0, "{name} was not copied");
+    }
+    // The finer network reads its own grid: 12³ occupancy, 6³ latent tokens.
+    let occ = Tensor::rand([2, 1, 12, 12, 12], (Kind::Float, Device::Cpu))
+        .gt(0.6)
+        .to_kind(Kind::Float);
+    assert_eq!(finer.encode(&occ).size(), vec![2, 8, 6, 6, 6]);
+    let queries = Tensor::rand([2, 40, 3], (Kind::Float, Device::Cpu)) - 0.5;
+    let field = tch::no_grad(|| finer.forward(&occ, &queries));
+    assert_eq!(field.size(), vec![2, 40, 3]);
+}

@@ -33,6 +33,12 @@ pub struct Args {
     /// `full` 2). New blocks start as the identity, as with --attention-blocks.
     #[arg(long, conflicts_with = "resume")]
     pub middle_blocks: Option<usize>,
+    /// Occupancy grid side; default: the preset's (`small` 16, `full` 32). Convolution and
+    /// linear weights do not depend on it, so `--init-from` a checkpoint of another grid
+    /// starts from all of its weights (a finer grid's first field differs: each filter then
+    /// spans a smaller part of the object).
+    #[arg(long, conflicts_with = "resume")]
+    pub grid: Option<i64>,
     /// Total optimiser steps (a resumed run continues up to this count).
     #[arg(long)]
     pub steps: u64,
@@ -171,6 +177,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(n) = args.middle_blocks {
             config.middle_blocks = n;
+        }
+        if let Some(g) = args.grid {
+            config.grid = g;
         }
         let mut net = CenterField::new(config, args.seed, device)?;
         if let Some(init) = &args.init_from {
