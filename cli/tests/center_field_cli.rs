@@ -177,6 +177,58 @@ fn synth_train_verify_eval() {
     for kind in ["object", "box", "fragment", "crop", "multi"] {
         assert_eq!(oracle[kind]["oracle_agreement"], 1.0, "{oracle}");
     }
+    // By class: every kind's samples split over the classes of the scenes' main objects.
+    let out = foundobj(&[
+        "center-field",
+        "eval",
+        "--oracle",
+        "--by-class",
+        "--data",
+        s(&data),
+        "--json",
+    ]);
+    let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut written = std::collections::BTreeSet::new();
+    for scene in std::fs::read_dir(&data).unwrap() {
+        let scene = scene.unwrap().path();
+        if !scene.is_dir() {
+            continue;
+        }
+        for file in std::fs::read_dir(scene).unwrap() {
+            let file = file.unwrap().path();
+            if file.extension().is_some_and(|e| e == "json") {
+                let meta: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+                written.insert(meta["class"].as_str().unwrap().to_string());
+            }
+        }
+    }
+    let classes: std::collections::BTreeSet<String> = by["object"]["by_class"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    assert_eq!(classes, written, "{by}");
+    for kind in ["object", "box", "fragment", "crop", "multi"] {
+        let split = by[kind]["by_class"].as_object().unwrap();
+        let total: u64 = split.values().map(|c| c["samples"].as_u64().unwrap()).sum();
+        assert_eq!(total, by[kind]["samples"].as_u64().unwrap(), "{kind}: {by}");
+    }
+    for c in by["object"]["by_class"].as_object().unwrap().values() {
+        assert_eq!(c["accuracy"], 1.0, "{by}");
+    }
+    let text = foundobj(&[
+        "center-field",
+        "eval",
+        "--oracle",
+        "--by-class",
+        "--data",
+        s(&data),
+    ]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("class (accuracy)"), "{text}");
+    assert!(written.iter().all(|c| text.contains(c.as_str())), "{text}");
     // A missing checkpoint is an error naming it.
     let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
         .args([

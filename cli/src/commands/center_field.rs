@@ -67,6 +67,10 @@ pub struct EvalArgs {
     /// instead of a checkpoint: the most the verification rule can score on these samples.
     #[arg(long, conflicts_with = "checkpoint")]
     pub oracle: bool,
+    /// Also break each kind down by the class of the sample's main object (a second table;
+    /// with --json, a `by_class` map in every kind).
+    #[arg(long)]
+    pub by_class: bool,
     /// Print the table as JSON.
     #[arg(long)]
     pub json: bool,
@@ -186,6 +190,18 @@ struct KindRow {
     agrees: usize,
 }
 
+impl KindRow {
+    /// Counts one sample of `kind` whose verdict is `pass` and whose perfect field's is
+    /// `perfect`.
+    fn add(&mut self, kind: SampleKind, pass: bool, perfect: bool) {
+        self.samples += 1;
+        self.passed += usize::from(pass);
+        self.correct += usize::from(pass == kind.expected_pass());
+        self.oracle_passed += usize::from(perfect);
+        self.agrees += usize::from(pass == perfect);
+    }
+}
+
 fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let (net, params) = if args.oracle {
         (None, verify_params(&args.common)?)
@@ -201,6 +217,7 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         args.data.display()
     );
     let mut rows: BTreeMap<SampleKind, KindRow> = BTreeMap::new();
+    let mut classes: BTreeMap<(SampleKind, String), KindRow> = BTreeMap::new();
     let start = std::time::Instant::now();
     for chunk in files.chunks(64) {
         let mut samples = chunk
@@ -222,12 +239,13 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         };
         for (s, v) in samples.iter().zip(results) {
             let perfect = verify_known_field(&s.points, &s.targets(), &params)?.pass;
-            let row = rows.entry(s.kind).or_default();
-            row.samples += 1;
-            row.passed += usize::from(v.pass);
-            row.correct += usize::from(v.pass == s.kind.expected_pass());
-            row.oracle_passed += usize::from(perfect);
-            row.agrees += usize::from(v.pass == perfect);
+            rows.entry(s.kind).or_default().add(s.kind, v.pass, perfect);
+            if args.by_class {
+                classes
+                    .entry((s.kind, s.class.clone()))
+                    .or_default()
+                    .add(s.kind, v.pass, perfect);
+            }
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
@@ -240,17 +258,29 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         let table: BTreeMap<&str, serde_json::Value> = rows
             .iter()
             .map(|(k, r)| {
-                (
-                    k.name(),
-                    serde_json::json!({
-                        "samples": r.samples,
-                        "expected": if k.expected_pass() { "pass" } else { "fail" },
-                        "pass_rate": r.passed as f64 / r.samples as f64,
-                        "accuracy": r.correct as f64 / r.samples as f64,
-                        "oracle_pass_rate": r.oracle_passed as f64 / r.samples as f64,
-                        "oracle_agreement": r.agrees as f64 / r.samples as f64,
-                    }),
-                )
+                let mut entry = serde_json::json!({
+                    "samples": r.samples,
+                    "expected": if k.expected_pass() { "pass" } else { "fail" },
+                    "pass_rate": r.passed as f64 / r.samples as f64,
+                    "accuracy": r.correct as f64 / r.samples as f64,
+                    "oracle_pass_rate": r.oracle_passed as f64 / r.samples as f64,
+                    "oracle_agreement": r.agrees as f64 / r.samples as f64,
+                });
+                if args.by_class {
+                    let by_class: serde_json::Map<String, serde_json::Value> = classes
+                        .iter()
+                        .filter(|((kind, _), _)| kind == k)
+                        .map(|((_, class), c)| {
+                            let value = serde_json::json!({
+                                "samples": c.samples,
+                                "accuracy": c.correct as f64 / c.samples as f64,
+                            });
+                            (class.clone(), value)
+                        })
+                        .collect();
+                    entry["by_class"] = by_class.into();
+                }
+                (k.name(), entry)
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&table)?);
@@ -296,6 +326,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
             pct(o, n),
             pct(a, n)
         );
+        if args.by_class {
+            print_by_class(&rows, &classes);
+        }
     }
     let verified: usize = rows.values().map(|r| r.samples).sum();
     eprintln!(
@@ -303,4 +336,35 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         files.len()
     );
     Ok(())
+}
+
+/// The accuracy of every class (rows) in every kind (columns), with its sample count.
+fn print_by_class(
+    rows: &BTreeMap<SampleKind, KindRow>,
+    classes: &BTreeMap<(SampleKind, String), KindRow>,
+) {
+    let names: std::collections::BTreeSet<&str> = classes.keys().map(|(_, c)| c.as_str()).collect();
+    println!();
+    print!("{:<16}", "class (accuracy)");
+    for k in rows.keys() {
+        print!(" {:>14}", k.name());
+    }
+    println!();
+    for name in names {
+        print!("{name:<16}");
+        for k in rows.keys() {
+            match classes.get(&(*k, name.to_string())) {
+                Some(c) => {
+                    let cell = format!(
+                        "{:.1}% ({})",
+                        100.0 * c.correct as f64 / c.samples as f64,
+                        c.samples
+                    );
+                    print!(" {cell:>14}");
+                }
+                None => print!(" {:>14}", "-"),
+            }
+        }
+        println!();
+    }
 }
