@@ -178,15 +178,15 @@ fn synth_train_verify_eval() {
         assert_eq!(oracle[kind]["oracle_agreement"], 1.0, "{oracle}");
     }
     // By class: every kind's samples split over the classes of the scenes' main objects.
-    let out = foundobj(&[
+    let by_class = [
         "center-field",
         "eval",
         "--oracle",
         "--by-class",
         "--data",
         s(&data),
-        "--json",
-    ]);
+    ];
+    let out = foundobj(&[&by_class[..], &["--json"]].concat());
     let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let mut written = std::collections::BTreeSet::new();
     for scene in std::fs::read_dir(&data).unwrap() {
@@ -218,14 +218,7 @@ fn synth_train_verify_eval() {
     for c in by["object"]["by_class"].as_object().unwrap().values() {
         assert_eq!(c["accuracy"], 1.0, "{by}");
     }
-    let text = foundobj(&[
-        "center-field",
-        "eval",
-        "--oracle",
-        "--by-class",
-        "--data",
-        s(&data),
-    ]);
+    let text = foundobj(&by_class);
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(text.contains("class (accuracy)"), "{text}");
     assert!(written.iter().all(|c| text.contains(c.as_str())), "{text}");
