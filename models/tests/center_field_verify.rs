@@ -72,6 +72,37 @@ fn forward_shapes_and_save_load_round_trip() {
 }
 
 #[test]
+fn a_checkpoint_whose_configuration_has_an_unknown_field_is_refused_by_name() {
+    // A checkpoint from another build (say one with an extra input channel) must not load
+    // under a configuration that ignores the field and then fails on a tensor shape.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cf.safetensors");
+    let mut config = serde_json::to_value(tiny()).unwrap();
+    config["input_channels"] = serde_json::json!(4);
+    let meta = std::collections::HashMap::from([(
+        foundobj_models::center_field::CONFIG_METADATA_KEY.to_string(),
+        config.to_string(),
+    )]);
+    let no_tensors: Vec<(String, safetensors::tensor::TensorView)> = Vec::new();
+    std::fs::write(
+        &path,
+        safetensors::serialize(no_tensors, Some(meta)).unwrap(),
+    )
+    .unwrap();
+    match CenterField::load(&path, Device::Cpu) {
+        Err(CenterFieldError::Checkpoint { path: p, message }) => {
+            assert_eq!(p, path);
+            assert!(
+                message.contains("unknown field `input_channels`"),
+                "{message}"
+            );
+        }
+        Err(other) => panic!("wrong error: {other}"),
+        Ok(_) => panic!("a configuration with an unknown field loaded"),
+    }
+}
+
+#[test]
 fn query_chunking_does_not_change_the_field() {
     let net = CenterField::new(tiny(), 5, Device::Cpu).unwrap();
     let dir = tempfile::tempdir().unwrap();

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// Augmentation parameters; defaults are the reference's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AugmentParams {
     /// Largest |rotation| about x and y, radians (π/18).
     pub tilt: f32,

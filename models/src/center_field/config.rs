@@ -7,7 +7,7 @@ use super::CenterFieldError;
 /// Sizes of the encoder and decoder. `full` is the reference network (TRELLIS encoder layout);
 /// `small` is the CPU network trained by `foundobj train-center-field`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CenterFieldConfig {
     /// Occupancy grid side (32 in the reference); must be divisible by `2^(levels-1)`.
     pub grid: i64,

@@ -16,7 +16,7 @@ use super::{CenterField, CenterFieldError, Result};
 
 /// Optimisation settings; defaults are the reference's except the batch size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainParams {
     /// AdamW learning rate (1e-4).
     pub lr: f64,

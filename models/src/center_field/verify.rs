@@ -11,7 +11,7 @@ use super::{CenterField, CenterFieldError, Result};
 
 /// Thresholds of the verification; defaults are the reference's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct VerifyParams {
     /// The gate needs more than this many points with `‖c‖ > gate_norm` (50).
     pub gate_min_points: usize,
