@@ -222,6 +222,74 @@ fn synth_train_verify_eval() {
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(text.contains("class (accuracy)"), "{text}");
     assert!(written.iter().all(|c| text.contains(c.as_str())), "{text}");
+    // By overlap: the bins hold the main-object overlap every sample file records, and the
+    // kinds keep to their side of the 0.2 rule.
+    let by_overlap = [
+        "center-field",
+        "eval",
+        "--oracle",
+        "--by-overlap",
+        "--data",
+        s(&data),
+    ];
+    let out = foundobj(&[&by_overlap[..], &["--json"]].concat());
+    let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let bin = |o: f64| {
+        let edges = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8];
+        let i = edges.iter().rposition(|&e| o >= e).unwrap();
+        match edges.get(i + 1) {
+            Some(hi) => format!("[{:.1}, {hi:.1})", edges[i]),
+            None => "[0.8, 1]".to_string(),
+        }
+    };
+    let mut expected: std::collections::BTreeMap<(String, String), u64> = Default::default();
+    let mut first_object = None;
+    for scene in std::fs::read_dir(&data).unwrap() {
+        let scene = scene.unwrap().path();
+        if !scene.is_dir() {
+            continue;
+        }
+        for file in std::fs::read_dir(scene).unwrap() {
+            let file = file.unwrap().path();
+            if file.extension().is_some_and(|e| e == "json") {
+                let meta: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+                let kind = meta["kind"].as_str().unwrap().to_string();
+                let o = meta["main_overlap"].as_f64().unwrap();
+                let seen = o >= 0.2;
+                assert_eq!(seen, kind != "fragment" && kind != "crop", "{kind} at {o}");
+                if kind == "object" && first_object.is_none() {
+                    first_object = Some(file.clone());
+                }
+                *expected.entry((kind, bin(o))).or_default() += 1;
+            }
+        }
+    }
+    let mut got = std::collections::BTreeMap::new();
+    for kind in ["object", "box", "fragment", "crop", "multi"] {
+        for (b, c) in by[kind]["by_overlap"].as_object().unwrap() {
+            got.insert(
+                (kind.to_string(), b.clone()),
+                c["samples"].as_u64().unwrap(),
+            );
+        }
+    }
+    assert_eq!(got, expected, "{by}");
+    let text = foundobj(&by_overlap);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("overlap (acc.)"), "{text}");
+    // A sample file from before the overlap was recorded counts as unrecorded.
+    let old = first_object.unwrap();
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&old).unwrap()).unwrap();
+    meta.as_object_mut().unwrap().remove("main_overlap");
+    std::fs::write(&old, meta.to_string()).unwrap();
+    let out = foundobj(&[&by_overlap[..], &["--json"]].concat());
+    let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        by["object"]["by_overlap"]["unrecorded"]["samples"], 1,
+        "{by}"
+    );
     // A missing checkpoint is an error naming it.
     let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
         .args([

@@ -54,6 +54,23 @@ fn samples_are_deterministic_and_have_consistent_targets() {
             assert!(s.points.len() >= params.min_points);
             assert_eq!(s.points.len(), s.labels.len());
             let fg = s.labels.iter().filter(|&&l| l > 0).count();
+            // The visible-overlap rule of REFERENCE §3.5 that separates the kinds.
+            let seen = s
+                .main_overlap
+                .expect("generated samples record the main overlap");
+            assert!((0.0..=1.0).contains(&seen), "{:?} overlap {seen}", s.kind);
+            match s.kind {
+                SampleKind::Object | SampleKind::Box | SampleKind::Multi => {
+                    assert!(
+                        seen >= params.visible_overlap,
+                        "{:?} overlap {seen}",
+                        s.kind
+                    )
+                }
+                SampleKind::Fragment | SampleKind::Crop => {
+                    assert!(seen < params.visible_overlap, "{:?} overlap {seen}", s.kind)
+                }
+            }
             match s.kind {
                 SampleKind::Object => {
                     assert_eq!(fg, s.points.len(), "object samples are all object")
@@ -143,8 +160,21 @@ fn given_meshes_become_main_objects_and_samples_round_trip() {
         let orig = samples.iter().find(|s| s.kind == back.kind).unwrap();
         assert_eq!(&back, orig);
     }
-    // Labels that do not match the points are refused.
+    // Labels written before the main overlap was recorded still read, without it.
     let json = scene.join("object.json");
+    let orig = samples
+        .iter()
+        .find(|s| s.kind == SampleKind::Object)
+        .unwrap();
+    let mut old: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(old["main_overlap"].is_number());
+    old.as_object_mut().unwrap().remove("main_overlap");
+    std::fs::write(&json, old.to_string()).unwrap();
+    let back = read_sample(&scene.join("object.ply")).unwrap();
+    assert_eq!(back.main_overlap, None);
+    assert_eq!(back.labels, orig.labels);
+    // Labels that do not match the points are refused.
     std::fs::write(
         &json,
         r#"{"kind":"object","class":"x","labels":[1],"centres":[[0,0,0]]}"#,

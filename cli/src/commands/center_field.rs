@@ -71,6 +71,12 @@ pub struct EvalArgs {
     /// with --json, a `by_class` map in every kind).
     #[arg(long)]
     pub by_class: bool,
+    /// Also break each kind down by the visible overlap of the main object within the sample
+    /// (the fraction of its surface that the points cover; REFERENCE §3.5 calls an object seen
+    /// at ≥ 0.2), in bins [0, 0.1), [0.1, 0.2), … [0.8, 1]: a table, and with --json a
+    /// `by_overlap` map in every kind. Samples written without it count as `unrecorded`.
+    #[arg(long)]
+    pub by_overlap: bool,
     /// Print the table as JSON.
     #[arg(long)]
     pub json: bool,
@@ -218,6 +224,7 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     );
     let mut rows: BTreeMap<SampleKind, KindRow> = BTreeMap::new();
     let mut classes: BTreeMap<(SampleKind, String), KindRow> = BTreeMap::new();
+    let mut overlaps: BTreeMap<(SampleKind, String), KindRow> = BTreeMap::new();
     let start = std::time::Instant::now();
     for chunk in files.chunks(64) {
         let mut samples = chunk
@@ -246,6 +253,12 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     .or_default()
                     .add(s.kind, v.pass, perfect);
             }
+            if args.by_overlap {
+                overlaps
+                    .entry((s.kind, overlap_bin(s.main_overlap)))
+                    .or_default()
+                    .add(s.kind, v.pass, perfect);
+            }
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
@@ -267,18 +280,10 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     "oracle_agreement": r.agrees as f64 / r.samples as f64,
                 });
                 if args.by_class {
-                    let by_class: serde_json::Map<String, serde_json::Value> = classes
-                        .iter()
-                        .filter(|((kind, _), _)| kind == k)
-                        .map(|((_, class), c)| {
-                            let value = serde_json::json!({
-                                "samples": c.samples,
-                                "accuracy": c.correct as f64 / c.samples as f64,
-                            });
-                            (class.clone(), value)
-                        })
-                        .collect();
-                    entry["by_class"] = by_class.into();
+                    entry["by_class"] = breakdown_json(&classes, *k);
+                }
+                if args.by_overlap {
+                    entry["by_overlap"] = breakdown_json(&overlaps, *k);
                 }
                 (k.name(), entry)
             })
@@ -327,7 +332,10 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
             pct(a, n)
         );
         if args.by_class {
-            print_by_class(&rows, &classes);
+            print_breakdown("class (accuracy)", &rows, &classes);
+        }
+        if args.by_overlap {
+            print_breakdown("overlap (acc.)", &rows, &overlaps);
         }
     }
     let verified: usize = rows.values().map(|r| r.samples).sum();
@@ -338,14 +346,53 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The accuracy of every class (rows) in every kind (columns), with its sample count.
-fn print_by_class(
+/// Upper edges of the `--by-overlap` bins below the last, `[0.8, 1]`.
+const OVERLAP_EDGES: [f32; 7] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8];
+
+/// The `--by-overlap` bin of a sample's main-object overlap, named so that bins sort in order.
+fn overlap_bin(overlap: Option<f32>) -> String {
+    let Some(o) = overlap else {
+        return "unrecorded".into();
+    };
+    let mut lo = 0.0;
+    for hi in OVERLAP_EDGES {
+        if o < hi {
+            return format!("[{lo:.1}, {hi:.1})");
+        }
+        lo = hi;
+    }
+    format!("[{lo:.1}, 1]")
+}
+
+/// One kind's groups (a class, an overlap bin) as `{group: {samples, accuracy}}`.
+fn breakdown_json(
+    groups: &BTreeMap<(SampleKind, String), KindRow>,
+    kind: SampleKind,
+) -> serde_json::Value {
+    let map: serde_json::Map<String, serde_json::Value> = groups
+        .iter()
+        .filter(|((k, _), _)| *k == kind)
+        .map(|((_, group), c)| {
+            let value = serde_json::json!({
+                "samples": c.samples,
+                "accuracy": c.correct as f64 / c.samples as f64,
+            });
+            (group.clone(), value)
+        })
+        .collect();
+    map.into()
+}
+
+/// The accuracy of every group (rows: a class, an overlap bin) in every kind (columns), with
+/// its sample count.
+fn print_breakdown(
+    title: &str,
     rows: &BTreeMap<SampleKind, KindRow>,
-    classes: &BTreeMap<(SampleKind, String), KindRow>,
+    groups: &BTreeMap<(SampleKind, String), KindRow>,
 ) {
-    let names: std::collections::BTreeSet<&str> = classes.keys().map(|(_, c)| c.as_str()).collect();
+    let names: std::collections::BTreeSet<&str> = groups.keys().map(|(_, c)| c.as_str()).collect();
     println!();
-    print!("{:<16}", "class (accuracy)");
+    print!("{title:<16}");
     for k in rows.keys() {
         print!(" {:>14}", k.name());
     }
@@ -353,7 +400,7 @@ fn print_by_class(
     for name in names {
         print!("{name:<16}");
         for k in rows.keys() {
-            match classes.get(&(*k, name.to_string())) {
+            match groups.get(&(*k, name.to_string())) {
                 Some(c) => {
                     let cell = format!(
                         "{:.1}% ({})",

@@ -167,6 +167,10 @@ pub struct ObjectSample {
     pub labels: Vec<u32>,
     /// Centres of the objects the labels refer to.
     pub centres: Vec<[f32; 3]>,
+    /// Visible overlap of the scene's main object within this sample's points: the fraction
+    /// of its surface cells (on its own `overlap_grid³` cube) that the points cover. `None`
+    /// for samples written before it was recorded.
+    pub main_overlap: Option<f32>,
 }
 
 impl ObjectSample {
@@ -197,6 +201,9 @@ pub struct SampleLabels {
     pub labels: Vec<u32>,
     /// Object centres.
     pub centres: Vec<[f32; 3]>,
+    /// Visible overlap of the main object within the sample ([`ObjectSample::main_overlap`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub main_overlap: Option<f32>,
 }
 
 /// The samples of one scene drawn from `seed`: a main object of a random procedural class or,
@@ -236,6 +243,7 @@ pub fn write_sample(dir: &Path, sample: &ObjectSample) -> Result<()> {
         class: sample.class.clone(),
         labels: sample.labels.clone(),
         centres: sample.centres.clone(),
+        main_overlap: sample.main_overlap,
     };
     let text = serde_json::to_string(&labels).expect("labels serialise");
     std::fs::write(&json, text).map_err(|e| Error::io(&json, e))
@@ -270,6 +278,7 @@ pub fn read_sample(ply: &Path) -> Result<ObjectSample> {
         points: mesh.vertices,
         labels: l.labels,
         centres: l.centres,
+        main_overlap: l.main_overlap,
     })
 }
 

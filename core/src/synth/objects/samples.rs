@@ -62,6 +62,7 @@ pub fn cut_samples(
             points: idx.iter().map(|&i| scan.points[i]).collect(),
             labels,
             centres,
+            main_overlap: Some(overlap_of(0, idx)),
         })
     };
     let mut out = Vec::new();
