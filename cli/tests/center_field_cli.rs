@@ -22,6 +22,26 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// Every sample's labels file under `data` (`data/<scene>/<kind>.json`) with its contents.
+fn sample_labels(data: &Path) -> Vec<(std::path::PathBuf, serde_json::Value)> {
+    let mut out = Vec::new();
+    for scene in std::fs::read_dir(data).unwrap() {
+        let scene = scene.unwrap().path();
+        if !scene.is_dir() {
+            continue;
+        }
+        for file in std::fs::read_dir(scene).unwrap() {
+            let file = file.unwrap().path();
+            if file.extension().is_some_and(|e| e == "json") {
+                let meta = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+                out.push((file, meta));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
 #[test]
 fn synth_train_verify_eval() {
     let dir = tempfile::tempdir().unwrap();
@@ -188,21 +208,11 @@ fn synth_train_verify_eval() {
     ];
     let out = foundobj(&[&by_class[..], &["--json"]].concat());
     let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let mut written = std::collections::BTreeSet::new();
-    for scene in std::fs::read_dir(&data).unwrap() {
-        let scene = scene.unwrap().path();
-        if !scene.is_dir() {
-            continue;
-        }
-        for file in std::fs::read_dir(scene).unwrap() {
-            let file = file.unwrap().path();
-            if file.extension().is_some_and(|e| e == "json") {
-                let meta: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-                written.insert(meta["class"].as_str().unwrap().to_string());
-            }
-        }
-    }
+    let labels = sample_labels(&data);
+    let written: std::collections::BTreeSet<String> = labels
+        .iter()
+        .map(|(_, meta)| meta["class"].as_str().unwrap().to_string())
+        .collect();
     let classes: std::collections::BTreeSet<String> = by["object"]["by_class"]
         .as_object()
         .unwrap()
@@ -244,26 +254,15 @@ fn synth_train_verify_eval() {
     };
     let mut expected: std::collections::BTreeMap<(String, String), u64> = Default::default();
     let mut first_object = None;
-    for scene in std::fs::read_dir(&data).unwrap() {
-        let scene = scene.unwrap().path();
-        if !scene.is_dir() {
-            continue;
+    for (file, meta) in &labels {
+        let kind = meta["kind"].as_str().unwrap().to_string();
+        let o = meta["main_overlap"].as_f64().unwrap();
+        let seen = o >= 0.2;
+        assert_eq!(seen, kind != "fragment" && kind != "crop", "{kind} at {o}");
+        if kind == "object" && first_object.is_none() {
+            first_object = Some(file.clone());
         }
-        for file in std::fs::read_dir(scene).unwrap() {
-            let file = file.unwrap().path();
-            if file.extension().is_some_and(|e| e == "json") {
-                let meta: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-                let kind = meta["kind"].as_str().unwrap().to_string();
-                let o = meta["main_overlap"].as_f64().unwrap();
-                let seen = o >= 0.2;
-                assert_eq!(seen, kind != "fragment" && kind != "crop", "{kind} at {o}");
-                if kind == "object" && first_object.is_none() {
-                    first_object = Some(file.clone());
-                }
-                *expected.entry((kind, bin(o))).or_default() += 1;
-            }
-        }
+        *expected.entry((kind, bin(o))).or_default() += 1;
     }
     let mut got = std::collections::BTreeMap::new();
     for kind in ["object", "box", "fragment", "crop", "multi"] {
