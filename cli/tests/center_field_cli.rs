@@ -232,8 +232,8 @@ fn synth_train_verify_eval() {
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(text.contains("class (accuracy)"), "{text}");
     assert!(written.iter().all(|c| text.contains(c.as_str())), "{text}");
-    // By overlap: the bins hold the main-object overlap every sample file records, and the
-    // kinds keep to their side of the 0.2 rule.
+    // By overlap: the bins hold the main-object overlap every sample file records, and
+    // objects, fragments and crops keep to their side of the 0.2 rule.
     let by_overlap = [
         "center-field",
         "eval",
@@ -257,8 +257,11 @@ fn synth_train_verify_eval() {
     for (file, meta) in &labels {
         let kind = meta["kind"].as_str().unwrap().to_string();
         let o = meta["main_overlap"].as_f64().unwrap();
-        let seen = o >= 0.2;
-        assert_eq!(seen, kind != "fragment" && kind != "crop", "{kind} at {o}");
+        match kind.as_str() {
+            "object" => assert!(o >= 0.2, "{kind} at {o}"),
+            "fragment" | "crop" => assert!(o < 0.2, "{kind} at {o}"),
+            _ => {}
+        }
         if kind == "object" && first_object.is_none() {
             first_object = Some(file.clone());
         }
