@@ -9,7 +9,8 @@ use reward_server::batching::BatchConfig;
 use reward_server::handler::Limits;
 use reward_server::scoring::{Candidate, RewardRule, ScoringConfig, ScoringCore};
 
-/// A small real network: random weights from a fixed seed (no trained checkpoint ships yet).
+/// A small real network: random weights from a fixed seed, so the test does not depend on the
+/// shipped checkpoint.
 fn network() -> CenterField {
     let config = CenterFieldConfig {
         grid: 8,
