@@ -197,6 +197,39 @@ fn synth_train_verify_eval() {
     for kind in ["object", "box", "fragment", "crop", "multi"] {
         assert_eq!(oracle[kind]["oracle_agreement"], 1.0, "{oracle}");
     }
+    // Requiring every moved point in the one cluster keeps the perfect field's objects and
+    // can only fail more multi-object scenes; a share outside [0, 1] is refused by name.
+    let strict = [
+        "center-field",
+        "eval",
+        "--oracle",
+        "--min-moved-share",
+        "1",
+        "--data",
+        s(&data),
+        "--json",
+    ];
+    let strict: serde_json::Value = serde_json::from_slice(&foundobj(&strict).stdout).unwrap();
+    assert_eq!(strict["object"]["pass_rate"], 1.0, "{strict}");
+    assert!(
+        strict["multi"]["pass_rate"].as_f64().unwrap()
+            <= oracle["multi"]["pass_rate"].as_f64().unwrap(),
+        "{strict} vs {oracle}"
+    );
+    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+        .args([
+            "center-field",
+            "eval",
+            "--oracle",
+            "--min-moved-share",
+            "1.5",
+        ])
+        .args(["--data", s(&data)])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("min_moved_share 1.5"), "{stderr}");
     // By class: every kind's samples split over the classes of the scenes' main objects.
     let by_class = [
         "center-field",

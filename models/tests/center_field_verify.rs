@@ -176,6 +176,94 @@ fn verdict_follows_gate_and_exactly_one_cluster() {
 }
 
 #[test]
+fn min_moved_share_fails_a_candidate_whose_second_object_points_elsewhere() {
+    // A large object whose field points to the origin, a smaller one (under min_samples, so
+    // DBSCAN calls it noise) whose field points to (0.3, 0, 0), and background points with a
+    // zero field away from both centres.
+    let main = blob([0.0; 3], 0.8, 700);
+    let second = blob([0.3, 0.0, 0.0], 0.5, 250);
+    let background = blob([0.3, 0.3, 0.3], 0.2, 200);
+    let mut pts = main.clone();
+    pts.extend(&second);
+    pts.extend(&background);
+    let mut field: Vec<[f32; 3]> = main.clone();
+    field.extend(second.iter().map(|p| [p[0] - 0.3, p[1], p[2]]));
+    field.extend(std::iter::repeat_n([0.0; 3], background.len()));
+    let strong = |c: &[f32; 3]| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() > 0.1;
+    let share = field[..700].iter().filter(|c| strong(c)).count() as f64
+        / field.iter().filter(|c| strong(c)).count() as f64;
+    assert!((0.7..0.8).contains(&share), "moved share {share}");
+
+    // The reference rule sees one cluster and passes it.
+    let reference = VerifyParams::default();
+    assert_eq!(reference.min_moved_share, 0.0);
+    let v = verdict(&pts, &field, &reference).unwrap();
+    assert_eq!((v.pass, v.clusters), (true, 1));
+    // A share above the main object's part of the moved points fails it; one below passes.
+    let strict = VerifyParams {
+        min_moved_share: 0.8,
+        ..VerifyParams::default()
+    };
+    let v = verdict(&pts, &field, &strict).unwrap();
+    assert_eq!((v.pass, v.clusters), (false, 1));
+    let loose = VerifyParams {
+        min_moved_share: 0.7,
+        ..VerifyParams::default()
+    };
+    assert!(verdict(&pts, &field, &loose).unwrap().pass);
+
+    // Background points (zero field) do not count against a single object, even at share 1.
+    let mut alone = main.clone();
+    alone.extend(&background);
+    let mut alone_field = main.clone();
+    alone_field.extend(std::iter::repeat_n([0.0; 3], background.len()));
+    let all = VerifyParams {
+        min_moved_share: 1.0,
+        ..VerifyParams::default()
+    };
+    assert!(verdict(&alone, &alone_field, &all).unwrap().pass);
+}
+
+#[test]
+fn verification_thresholds_out_of_range_are_refused_by_name() {
+    assert!(VerifyParams::default().validate().is_ok());
+    let cases = [
+        (
+            VerifyParams {
+                min_moved_share: 1.5,
+                ..VerifyParams::default()
+            },
+            "min_moved_share 1.5",
+        ),
+        (
+            VerifyParams {
+                min_samples_fraction: -0.1,
+                ..VerifyParams::default()
+            },
+            "min_samples_fraction -0.1",
+        ),
+        (
+            VerifyParams {
+                eps: f64::NAN,
+                ..VerifyParams::default()
+            },
+            "eps NaN",
+        ),
+        (
+            VerifyParams {
+                batch_size: 0,
+                ..VerifyParams::default()
+            },
+            "batch_size",
+        ),
+    ];
+    for (params, named) in cases {
+        let err = params.validate().unwrap_err().to_string();
+        assert!(err.contains(named), "{err}");
+    }
+}
+
+#[test]
 fn verify_batch_is_ordered_batched_and_rejects_bad_candidates() {
     let net = CenterField::new(tiny(), 7, Device::Cpu).unwrap();
     let a = blob([1.0, 2.0, 0.5], 0.9, 300);

@@ -236,3 +236,17 @@ fn read_only_banks_stay_empty_and_snapshots_round_trip() {
     let official = semantic_core(Default::default());
     assert!(official.restore_banks(banks).is_err());
 }
+
+#[test]
+fn a_scoring_config_with_bad_verification_thresholds_is_refused_by_name() {
+    let text = "rule = \"semantic-only\"\n[verify]\nmin_moved_share = 1.5\n";
+    let config: ScoringConfig = toml::from_str(text).unwrap();
+    assert_eq!(config.verify.min_moved_share, 1.5);
+    let Err(err) = ScoringCore::new(config) else {
+        panic!("a moved share of 1.5 was accepted");
+    };
+    assert!(matches!(err, Error::InvalidArgument(_)), "{err}");
+    assert!(err.to_string().contains("min_moved_share 1.5"), "{err}");
+    let ok: ScoringConfig = toml::from_str("[verify]\nmin_moved_share = 0.9\n").unwrap();
+    assert!(ok.validate().is_ok());
+}

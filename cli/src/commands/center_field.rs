@@ -36,6 +36,13 @@ pub struct Common {
     /// Device: cpu, cuda, cuda:N or auto.
     #[arg(long, default_value = "cpu")]
     pub device: DeviceSpec,
+    /// DBSCAN `min_samples` as a fraction of the candidate's points (the paper's α).
+    #[arg(long, default_value_t = VerifyParams::default().min_samples_fraction)]
+    pub min_samples_fraction: f64,
+    /// Share of the moved points (‖c‖ > 0.1) that must gather in the one cluster for a pass;
+    /// 0, the reference, disables the check.
+    #[arg(long, default_value_t = VerifyParams::default().min_moved_share)]
+    pub min_moved_share: f64,
 }
 
 /// Arguments of `foundobj center-field verify`.
@@ -91,11 +98,16 @@ pub fn run(command: Command) -> anyhow::Result<()> {
 }
 
 fn verify_params(common: &Common) -> anyhow::Result<VerifyParams> {
-    anyhow::ensure!(common.batch_size > 0, "--batch-size must be at least 1");
-    Ok(VerifyParams {
+    let params = VerifyParams {
         batch_size: common.batch_size,
+        min_samples_fraction: common.min_samples_fraction,
+        min_moved_share: common.min_moved_share,
         ..VerifyParams::default()
-    })
+    };
+    params.validate().context(
+        "bad verification flags (--batch-size, --min-samples-fraction, --min-moved-share)",
+    )?;
+    Ok(params)
 }
 
 fn load(common: &Common) -> anyhow::Result<(CenterField, VerifyParams)> {

@@ -23,6 +23,12 @@ pub struct VerifyParams {
     pub min_samples_fraction: f64,
     /// Lower bound of `min_samples` (50).
     pub min_samples_floor: usize,
+    /// Share of the moved points (those with `‖c‖ > gate_norm`) that must lie in the one
+    /// cluster for a pass; 0 (the reference) disables the check. A candidate holding two
+    /// objects moves both objects' points, each towards its own centre, so only the larger
+    /// object's points gather in the cluster: the reference passes it whenever that object
+    /// holds `min_samples_fraction` of the points, while a share near 1 fails it.
+    pub min_moved_share: f64,
     /// Candidates per forward pass (16).
     pub batch_size: usize,
 }
@@ -35,12 +41,40 @@ impl Default for VerifyParams {
             eps: 0.05,
             min_samples_fraction: 0.3,
             min_samples_floor: 50,
+            min_moved_share: 0.0,
             batch_size: 16,
         }
     }
 }
 
 impl VerifyParams {
+    /// Checks the values: a positive finite `eps`, a finite non-negative `gate_norm`,
+    /// fractions in [0, 1] and a forward batch of at least one candidate.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |problem: String| Err(CenterFieldError::Config(format!("verify: {problem}")));
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return bad(format!("eps {} must be a positive length", self.eps));
+        }
+        if !(self.gate_norm.is_finite() && self.gate_norm >= 0.0) {
+            return bad(format!(
+                "gate_norm {} must be finite and ≥ 0",
+                self.gate_norm
+            ));
+        }
+        for (name, value) in [
+            ("min_samples_fraction", self.min_samples_fraction),
+            ("min_moved_share", self.min_moved_share),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return bad(format!("{name} {value} must lie in [0, 1]"));
+            }
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size must be at least 1".into());
+        }
+        Ok(())
+    }
+
     /// DBSCAN's `min_samples` for a candidate of `n` points.
     pub fn min_samples(&self, n: usize) -> usize {
         ((self.min_samples_fraction * n as f64).floor() as usize).max(self.min_samples_floor)
@@ -153,10 +187,9 @@ pub fn verdict(
     params: &VerifyParams,
 ) -> Result<Verification> {
     let n = points.len();
-    let strong = field
-        .iter()
-        .filter(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() > params.gate_norm)
-        .count();
+    let is_strong =
+        |c: &[f32; 3]| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() > params.gate_norm;
+    let strong = field.iter().filter(|c| is_strong(c)).count();
     if strong <= params.gate_min_points {
         return Ok(Verification::failed(n));
     }
@@ -167,8 +200,16 @@ pub fn verdict(
         .collect();
     let result = dbscan_f32(&moved, params.eps, params.min_samples(n))?;
     let largest = result.cluster_sizes().into_iter().max().unwrap_or(0);
+    let gathered = || {
+        let in_cluster = field
+            .iter()
+            .zip(&result.labels)
+            .filter(|(c, label)| is_strong(c) && **label == 0)
+            .count();
+        in_cluster as f64 >= params.min_moved_share * strong as f64
+    };
     Ok(Verification {
-        pass: result.num_clusters == 1,
+        pass: result.num_clusters == 1 && (params.min_moved_share <= 0.0 || gathered()),
         fraction: largest as f32 / n as f32,
         clusters: result.num_clusters,
         points: n,

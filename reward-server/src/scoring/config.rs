@@ -128,7 +128,8 @@ pub struct ScoringConfig {
     /// The eligibility gates.
     pub eligibility: EligibilityConfig,
     /// The geometric reward's verification thresholds (gate 50 points over 0.1, DBSCAN eps
-    /// 0.05, min_samples max(0.3·n, 50)) and the centre field's forward batch.
+    /// 0.05, min_samples max(0.3·n, 50), no moved-share check) and the centre field's
+    /// forward batch.
     pub verify: VerifyParams,
     /// The semantic reward: affinity, cost and bank (official variant).
     pub cut_cost: CutCostConfig,
@@ -155,7 +156,8 @@ impl Default for ScoringConfig {
 }
 
 impl ScoringConfig {
-    /// Checks the values (finite rewards, positive voxel, a valid cut-cost configuration).
+    /// Checks the values (finite rewards, positive voxel, valid cut-cost and verification
+    /// configurations).
     pub fn validate(&self) -> Result<()> {
         if !self.success_reward.is_finite() || !self.failure_reward.is_finite() {
             return Err(Error::invalid(format!(
@@ -175,6 +177,9 @@ impl ScoringConfig {
             ));
         }
         self.cut_cost.validate()?;
+        self.verify
+            .validate()
+            .map_err(|e| Error::invalid(format!("scoring config: {e}")))?;
         Ok(())
     }
 }
