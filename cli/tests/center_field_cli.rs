@@ -163,6 +163,11 @@ fn synth_train_verify_eval() {
         assert!(r["file"].as_str().unwrap().ends_with(".ply"));
         assert!(r["pass"].is_boolean() && r["fraction"].is_number() && r["clusters"].is_u64());
         assert!(r["points"].as_u64().unwrap() >= 100);
+        let share = r["moved_share"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{r}");
+        if r["clusters"] == 0 {
+            assert_eq!(share, 0.0, "{r}");
+        }
     }
     let out = foundobj(&[
         "center-field",

@@ -145,6 +145,7 @@ fn verdict_follows_gate_and_exactly_one_cluster() {
     assert!(v.pass);
     assert_eq!(v.clusters, 1);
     assert!((v.fraction - 1.0).abs() < 1e-6);
+    assert_eq!(v.moved_share, 1.0);
     assert_eq!(v.points, 400);
     // Two objects: halves pointing to two centres 0.5 apart → two clusters → fail.
     let mut two = blob([-0.25, 0.0, 0.0], 0.4, 400);
@@ -199,6 +200,7 @@ fn min_moved_share_fails_a_candidate_whose_second_object_points_elsewhere() {
     assert_eq!(reference.min_moved_share, 0.0);
     let v = verdict(&pts, &field, &reference).unwrap();
     assert_eq!((v.pass, v.clusters), (true, 1));
+    assert!((f64::from(v.moved_share) - share).abs() < 1e-6, "{v:?}");
     // A share above the main object's part of the moved points fails it; one below passes.
     let strict = VerifyParams {
         min_moved_share: 0.8,
@@ -222,6 +224,11 @@ fn min_moved_share_fails_a_candidate_whose_second_object_points_elsewhere() {
         ..VerifyParams::default()
     };
     assert!(verdict(&alone, &alone_field, &all).unwrap().pass);
+
+    // A field that opens the gate but gathers no cluster moves nothing into one.
+    let spread = vec![[0.2, 0.0, 0.0]; main.len()];
+    let v = verdict(&main, &spread, &reference).unwrap();
+    assert_eq!((v.pass, v.clusters, v.moved_share), (false, 0, 0.0));
 }
 
 #[test]

@@ -53,7 +53,7 @@ pub struct VerifyArgs {
     /// Folder of PLY files, one candidate's points each.
     #[arg(long)]
     pub ply_dir: PathBuf,
-    /// Print a JSON array `[{"file", "pass", "fraction", "clusters", "points"}]`.
+    /// Print a JSON array `[{"file", "pass", "fraction", "clusters", "points", "moved_share"}]`.
     #[arg(long)]
     pub json: bool,
 }
@@ -158,22 +158,24 @@ fn verify(args: VerifyArgs) -> anyhow::Result<()> {
                 fraction: v.fraction,
                 clusters: v.clusters,
                 points: v.points,
+                moved_share: v.moved_share,
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
         println!(
-            "{:<40} {:>5} {:>8} {:>8} {:>7}",
-            "file", "pass", "fraction", "clusters", "points"
+            "{:<40} {:>5} {:>8} {:>8} {:>7} {:>11}",
+            "file", "pass", "fraction", "clusters", "points", "moved share"
         );
         for (f, v) in files.iter().zip(&results) {
             println!(
-                "{:<40} {:>5} {:>8.3} {:>8} {:>7}",
+                "{:<40} {:>5} {:>8.3} {:>8} {:>7} {:>11.3}",
                 file_name(f),
                 v.pass,
                 v.fraction,
                 v.clusters,
-                v.points
+                v.points,
+                v.moved_share
             );
         }
     }
@@ -188,6 +190,7 @@ struct VerifyRow {
     fraction: f32,
     clusters: usize,
     points: usize,
+    moved_share: f32,
 }
 
 fn file_name(f: &Path) -> String {

@@ -93,6 +93,9 @@ pub struct Verification {
     pub clusters: usize,
     /// Number of points of the candidate.
     pub points: usize,
+    /// Fraction of the moved points (`‖c‖ > gate_norm`) in the largest cluster, which
+    /// [`VerifyParams::min_moved_share`] bounds; 0 when the gate failed or no cluster formed.
+    pub moved_share: f32,
 }
 
 impl Verification {
@@ -104,6 +107,7 @@ impl Verification {
             fraction: 0.0,
             clusters: 0,
             points,
+            moved_share: 0.0,
         }
     }
 }
@@ -199,20 +203,27 @@ pub fn verdict(
         .map(|(p, c)| std::array::from_fn(|a| p[a] - c[a]))
         .collect();
     let result = dbscan_f32(&moved, params.eps, params.min_samples(n))?;
-    let largest = result.cluster_sizes().into_iter().max().unwrap_or(0);
-    let gathered = || {
-        let in_cluster = field
+    let sizes = result.cluster_sizes();
+    let largest_cluster = sizes
+        .iter()
+        .enumerate()
+        .max_by_key(|&(_, size)| *size)
+        .map(|(label, &size)| (label as i32, size));
+    let largest = largest_cluster.map_or(0, |(_, size)| size);
+    let gathered = largest_cluster.map_or(0, |(largest_label, _)| {
+        field
             .iter()
             .zip(&result.labels)
-            .filter(|(c, label)| is_strong(c) && **label == 0)
-            .count();
-        in_cluster as f64 >= params.min_moved_share * strong as f64
-    };
+            .filter(|&(c, &label)| label == largest_label && is_strong(c))
+            .count()
+    });
+    let moved_share = gathered as f32 / strong as f32;
     Ok(Verification {
-        pass: result.num_clusters == 1 && (params.min_moved_share <= 0.0 || gathered()),
+        pass: result.num_clusters == 1 && f64::from(moved_share) >= params.min_moved_share,
         fraction: largest as f32 / n as f32,
         clusters: result.num_clusters,
         points: n,
+        moved_share,
     })
 }
 
