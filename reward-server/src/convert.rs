@@ -83,6 +83,7 @@ pub fn result(r: &ScoreResult) -> pb::CandidateResult {
                 clusters: g.clusters,
                 points: g.points,
                 skipped: g.skipped.clone().unwrap_or_default(),
+                moved_share: g.moved_share,
             }),
             semantic: e.semantic.as_ref().map(|s| pb::SemanticEvidence {
                 pass: s.pass,
@@ -122,6 +123,7 @@ pub fn result_back(r: &pb::CandidateResult) -> ScoreResult {
                 clusters: g.clusters,
                 points: g.points,
                 skipped: (!g.skipped.is_empty()).then_some(g.skipped),
+                moved_share: g.moved_share,
             }),
             semantic: e.semantic.map(|s| SemanticEvidence {
                 pass: s.pass,
@@ -317,6 +319,45 @@ mod tests {
             superpoint: u32_bytes([superpoint]).into(),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_result_survives_the_message_round_trip_with_all_its_evidence() {
+        use crate::scoring::{Eligibility, Evidence, GeometricEvidence, SemanticEvidence};
+        let r = ScoreResult {
+            reward: 10.0,
+            success: true,
+            success_at_default: false,
+            evidence: Evidence {
+                eligibility: Eligibility {
+                    eligible: true,
+                    failed_gate: None,
+                    voxels: 812,
+                    possible_superpoints: 9,
+                    extent_xy: 0.8,
+                    extent_z: 0.6,
+                    center_field_eligible: true,
+                },
+                geometric: Some(GeometricEvidence {
+                    pass: true,
+                    dominant_fraction: 0.71,
+                    clusters: 1,
+                    points: 812,
+                    skipped: None,
+                    moved_share: 0.93,
+                }),
+                semantic: Some(SemanticEvidence {
+                    pass: false,
+                    cost: 0.25,
+                    threshold: 0.2,
+                    bank_rank: Some(3),
+                    bank_len: 20,
+                    degenerate: false,
+                    pass_at_default: true,
+                }),
+            },
+        };
+        assert_eq!(result_back(&result(&r)), r);
     }
 
     #[test]

@@ -135,11 +135,12 @@ fn print_text(c: &Candidate, r: &ScoreResult) {
     );
     match &e.geometric {
         Some(g) => println!(
-            "geometric: {}  dominant fraction {:.3}  clusters {}  points {}{}",
+            "geometric: {}  dominant fraction {:.3}  clusters {}  points {}  moved share {:.3}{}",
             if g.pass { "pass" } else { "fail" },
             g.dominant_fraction,
             g.clusters,
             g.points,
+            g.moved_share,
             g.skipped
                 .as_ref()
                 .map(|s| format!("  skipped: {s}"))

@@ -58,6 +58,10 @@ pub struct GeometricEvidence {
     pub points: u32,
     /// Why the network did not run, when it did not (the candidate then fails the path).
     pub skipped: Option<String>,
+    /// Fraction of the moved points in the largest cluster (what `verify.min_moved_share`
+    /// bounds; 0 when no cluster formed or the network did not run).
+    #[serde(default)]
+    pub moved_share: f32,
 }
 
 /// Evidence of the semantic path.
@@ -329,6 +333,7 @@ impl ScoringCore {
                         "{} voxels: the centre field takes fewer than {}",
                         e.voxels, self.config.eligibility.center_field_max_voxels_exclusive
                     )),
+                    moved_share: 0.0,
                 }));
                 continue;
             }
@@ -356,6 +361,7 @@ impl ScoringCore {
                         clusters: v.clusters as u32,
                         points: v.points as u32,
                         skipped: None,
+                        moved_share: v.moved_share,
                     }));
                 }
             }
