@@ -236,14 +236,8 @@ fn synth_train_verify_eval() {
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert!(stderr.contains("min_moved_share 1.5"), "{stderr}");
     // By class: every kind's samples split over the classes of the scenes' main objects.
-    let by_class = [
-        "center-field",
-        "eval",
-        "--oracle",
-        "--by-class",
-        "--data",
-        s(&data),
-    ];
+    let oracle_with = |flag| ["center-field", "eval", "--oracle", flag, "--data", s(&data)];
+    let by_class = oracle_with("--by-class");
     let out = foundobj(&[&by_class[..], &["--json"]].concat());
     let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let labels = sample_labels(&data);
@@ -272,14 +266,7 @@ fn synth_train_verify_eval() {
     assert!(written.iter().all(|c| text.contains(c.as_str())), "{text}");
     // By overlap: the bins hold the main-object overlap every sample file records, and
     // objects, fragments and crops keep to their side of the 0.2 rule.
-    let by_overlap = [
-        "center-field",
-        "eval",
-        "--oracle",
-        "--by-overlap",
-        "--data",
-        s(&data),
-    ];
+    let by_overlap = oracle_with("--by-overlap");
     let out = foundobj(&[&by_overlap[..], &["--json"]].concat());
     let by: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let bin = |o: f64| {
