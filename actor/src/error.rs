@@ -12,9 +12,10 @@ pub enum ActorError {
     /// The learner no longer has what was asked for.
     #[error("not found: {0}")]
     NotFound(String),
-    /// The reward scorer refused a candidate.
+    /// The reward scorer gave no verdict on a candidate ([`ScoreError::is_permanent`] tells
+    /// whether rolling out again can help).
     #[error("reward scorer: {0}")]
-    Scorer(String),
+    Scorer(#[from] crate::reward::ScoreError),
 }
 
 /// Result with [`ActorError`].

@@ -20,6 +20,6 @@ pub mod worker;
 pub use augment::Augmentation;
 pub use error::{ActorError, Result};
 pub use prepared::{PrepareConfig, PreparedScene};
-pub use reward::{Candidate, RewardScorer, RewardVerdict};
+pub use reward::{Candidate, RewardScorer, RewardVerdict, ScoreError};
 pub use rollout::{RolloutConfig, RolloutScene, rollout};
 pub use trajectory::{MergeStep, RolloutBatch, SeedStep, Trajectory};

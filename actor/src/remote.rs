@@ -10,7 +10,7 @@ use reward_server::client::RewardClient;
 use reward_server::pool::RewardPool;
 use reward_server::scoring::{self, ScoreResult};
 
-use crate::reward::{Candidate, RewardScorer, RewardVerdict};
+use crate::reward::{Candidate, RewardScorer, RewardVerdict, ScoreError};
 
 /// The rollout's verdict from a scoring result: each test's pass flag, the cut cost (1.0
 /// when the semantic test did not run) and the dominant-cluster fraction (0 when the
@@ -59,36 +59,60 @@ impl RemoteScorer {
     }
 
     /// Scores `batch` (all of `scene`) at `endpoint`, loading the scene there first (by id,
-    /// from the server's dataset) the first time.
+    /// from the server's dataset) the first time, and again when the server answers that it
+    /// does not hold the scene (a restarted server that was not told to preload it).
     fn score_at(
         &self,
         endpoint: &str,
         mut client: RewardClient,
         scene: &str,
         batch: &[scoring::Candidate],
-    ) -> reward_server::Result<Vec<ScoreResult>> {
+    ) -> Result<Vec<ScoreResult>, ScoreError> {
         let key = (endpoint.to_string(), scene.to_string());
         let lock = || self.loaded.lock().unwrap_or_else(|e| e.into_inner());
-        let context =
-            |e: reward_server::Error| reward_server::Error::Unavailable(format!("{endpoint}: {e}"));
-        if !lock().contains(&key) {
-            self.runtime
-                .block_on(client.load_scene(pb::LoadSceneRequest {
-                    scene_id: scene.to_string(),
-                    ..Default::default()
-                }))
-                .map_err(context)?;
-            lock().insert(key);
+        let context = |e: reward_server::Error| score_error(e).context(endpoint);
+        for attempt in 0..2 {
+            if !lock().contains(&key) {
+                self.runtime
+                    .block_on(client.load_scene(pb::LoadSceneRequest {
+                        scene_id: scene.to_string(),
+                        ..Default::default()
+                    }))
+                    .map_err(context)?;
+                lock().insert(key.clone());
+            }
+            match self.runtime.block_on(client.score(batch)) {
+                Err(reward_server::Error::NotFound(_)) if attempt == 0 => {
+                    lock().remove(&key);
+                }
+                other => return other.map_err(context),
+            }
         }
-        self.runtime.block_on(client.score(batch)).map_err(context)
+        unreachable!("the second attempt returns")
+    }
+}
+
+/// The rollout's class of a reward server error: the codes that retrying cannot fix keep
+/// their class, every other one is [`ScoreError::Unavailable`].
+pub fn score_error(e: reward_server::Error) -> ScoreError {
+    use reward_server::Error as E;
+    match e {
+        E::InvalidArgument(m) => ScoreError::InvalidArgument(m),
+        E::NotFound(m) => ScoreError::NotFound(m),
+        E::FailedPrecondition(m) => ScoreError::FailedPrecondition(m),
+        E::Unauthenticated(m) => ScoreError::Unauthenticated(m),
+        other
+        @ (E::ResourceExhausted(_) | E::Unavailable(_) | E::ShuttingDown | E::Internal(_)) => {
+            ScoreError::Unavailable(other.to_string())
+        }
     }
 }
 
 impl RewardScorer for RemoteScorer {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, String>> {
+    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
         // One call per scene, to the server that owns it; answers in candidate order.
-        let mut out: Vec<Result<RewardVerdict, String>> =
-            vec![Err("not scored".to_string()); candidates.len()];
+        let mut out: Vec<Result<RewardVerdict, ScoreError>> =
+            vec![Err(ScoreError::Unavailable("not scored".to_string())); candidates.len()];
         let mut scenes: Vec<&str> = candidates.iter().map(|c| c.scene.as_str()).collect();
         scenes.sort_unstable();
         scenes.dedup();
@@ -103,6 +127,7 @@ impl RewardScorer for RemoteScorer {
             let result = self
                 .pool
                 .route(scene)
+                .map_err(score_error)
                 .and_then(|(endpoint, client)| self.score_at(&endpoint, client, scene, &batch));
             match result {
                 Ok(results) if results.len() == which.len() => {
@@ -111,18 +136,19 @@ impl RewardScorer for RemoteScorer {
                     }
                 }
                 Ok(results) => {
-                    let message = format!(
+                    let message = ScoreError::Unavailable(format!(
                         "reward server: {} results for {} candidates",
                         results.len(),
                         which.len()
-                    );
+                    ));
                     for &i in &which {
                         out[i] = Err(message.clone());
                     }
                 }
                 Err(e) => {
+                    let e = e.context("reward server");
                     for &i in &which {
-                        out[i] = Err(format!("reward server: {e}"));
+                        out[i] = Err(e.clone());
                     }
                 }
             }

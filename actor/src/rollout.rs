@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
 use crate::prepared::PreparedScene;
-use crate::reward::{Candidate, RewardScorer, RewardVerdict};
+use crate::reward::{Candidate, RewardScorer, RewardVerdict, ScoreError};
 use crate::trajectory::{MergeStep, RolloutBatch, SeedStep, Trajectory};
 use crate::{ActorError, Result};
 
@@ -362,18 +362,18 @@ fn sample_inner(
         batch.candidates_scored += candidates.len();
         let verdicts = scorer.score(&candidates);
         if verdicts.len() != candidates.len() {
-            return Err(ActorError::Scorer(format!(
+            return Err(ActorError::Scorer(ScoreError::Unavailable(format!(
                 "{} verdicts for {} candidates",
                 verdicts.len(),
                 candidates.len()
-            )));
+            ))));
         }
         for (&i, verdict) in active.iter().zip(verdicts) {
             let verdict = verdict.map_err(|e| {
-                ActorError::Scorer(format!(
-                    "scene {}, region {:?}: {e}",
+                ActorError::Scorer(e.context(format_args!(
+                    "scene {}, region {:?}",
                     scenes[live[i].scene].prepared.name, live[i].region
-                ))
+                )))
             })?;
             let t = &mut live[i];
             let success = verdict.success();

@@ -3,7 +3,7 @@
 
 use foundobj_actor::{
     Candidate, PrepareConfig, PreparedScene, RewardScorer, RewardVerdict, RolloutConfig,
-    RolloutScene, rollout,
+    RolloutScene, ScoreError, rollout,
 };
 use foundobj_core::Scene;
 use foundobj_core::csr::Csr;
@@ -61,7 +61,7 @@ struct AtLeastThree {
 }
 
 impl RewardScorer for AtLeastThree {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, String>> {
+    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
         self.seen.lock().unwrap().extend_from_slice(candidates);
         candidates
             .iter()

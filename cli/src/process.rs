@@ -1,5 +1,5 @@
 //! What the process binaries (`foundobj`, `learner`, `actor`) share: logging to stderr and a stop flag
-//! raised by SIGINT or SIGTERM (a second signal exits at once).
+//! raised by SIGINT or SIGTERM (a second signal exits at once, after an optional last word).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,6 +25,12 @@ pub fn failpoints() -> fail::FailScenario<'static> {
 
 /// A flag set by the first SIGINT or SIGTERM; the second one exits with status 130.
 pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
+    stop_on_signals_then(|| {})
+}
+
+/// [`stop_on_signals`] that calls `before_exit` when the second signal makes the process exit
+/// at once (the supervisor kills its children's process groups there).
+pub fn stop_on_signals_then(before_exit: fn()) -> anyhow::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_io()
@@ -47,6 +53,7 @@ pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
                         _ = term.recv() => {}
                     }
                     if n > 0 {
+                        before_exit();
                         std::process::exit(130);
                     }
                     tracing::info!("stopping (signal again to exit at once)");

@@ -196,6 +196,36 @@ impl Dataset {
         Ok(loaded)
     }
 
+    /// Loads every scene of `names` with [`Dataset::load_scene`] (the preflight of a command
+    /// that will read them all): an [`Error::InvalidArgument`] naming every scene that does not
+    /// load and why, so that a run does not fail on its seventh scene after minutes of work.
+    pub fn validate_scenes(&self, names: &[String]) -> Result<()> {
+        let failures: Vec<String> = names
+            .iter()
+            .filter_map(|name| {
+                self.load_scene(name)
+                    .err()
+                    .map(|e| format!("scene {name}: {e}"))
+            })
+            .collect();
+        if failures.is_empty() {
+            return Ok(());
+        }
+        const SHOWN: usize = 5;
+        let mut message = format!(
+            "{} of {} scenes of dataset {:?} ({}) do not load: {}",
+            failures.len(),
+            names.len(),
+            self.manifest.name,
+            self.root.display(),
+            failures[..failures.len().min(SHOWN)].join("; ")
+        );
+        if failures.len() > SHOWN {
+            message.push_str(&format!("; and {} more", failures.len() - SHOWN));
+        }
+        Err(Error::invalid(message))
+    }
+
     /// Writes `scene` to `scenes/<scene.name>.safetensors` after the checks of
     /// [`Dataset::load_scene`] (valid name, feature dimension). The scene is not added to a
     /// split: see [`Dataset::add_to_split`].

@@ -28,6 +28,12 @@ pub enum LearnerError {
     /// A transport could not be set up or failed (listening, serving).
     #[error("transport: {0}")]
     Transport(String),
+    /// A task failed the same way on [`FAILURES_TO_FAIL_THE_RUN`] tries and retrying cannot
+    /// fix it: the run stops with the failing component's message.
+    ///
+    /// [`FAILURES_TO_FAIL_THE_RUN`]: crate::server::tasks::FAILURES_TO_FAIL_THE_RUN
+    #[error("the run cannot progress: {0}")]
+    TaskFailed(crate::server::tasks::RunFailure),
     /// libtorch refused something (saving or loading weights).
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

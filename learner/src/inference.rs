@@ -24,7 +24,9 @@ use std::time::Instant;
 use foundobj_actor::augment::AugmentConfig;
 use foundobj_actor::rollout::{Sampled, run_task};
 use foundobj_actor::trajectory::Trajectory;
-use foundobj_actor::{Candidate, PrepareConfig, PreparedScene, RewardScorer, RewardVerdict};
+use foundobj_actor::{
+    Candidate, PrepareConfig, PreparedScene, RewardScorer, RewardVerdict, ScoreError,
+};
 use foundobj_core::Scene;
 use foundobj_core::eval::ScenePred;
 use foundobj_core::ncut::ncut_masks;
@@ -157,7 +159,10 @@ impl Default for SegmentOptions {
 pub struct NeverAccept;
 
 impl RewardScorer for NeverAccept {
-    fn score(&self, candidates: &[Candidate]) -> Vec<std::result::Result<RewardVerdict, String>> {
+    fn score(
+        &self,
+        candidates: &[Candidate],
+    ) -> Vec<std::result::Result<RewardVerdict, ScoreError>> {
         let verdict = RewardVerdict {
             success: false,
             semantic_ok: false,

@@ -136,6 +136,7 @@ async fn tasks_deadlines_and_submissions() {
         skipped,
         candidates_scored: 0,
         seconds: 0.1,
+        failure: None,
     };
     // Wrong policy version, wrong trajectory count, a malformed record, an unknown task.
     let ack = submit(batch(id, 7, 2, vec![])).await;

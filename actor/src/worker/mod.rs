@@ -255,25 +255,59 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
                 },
                 reconnect,
             );
-            match weights {
-                Ok(w) => worker.add_policy(policy_version, &w)?,
+            let added = match weights {
+                Ok(w) => worker.add_policy(policy_version, &w),
                 Err(ActorError::NotFound(e)) => {
                     tracing::warn!(task = task.task_id, error = %e, "task skipped");
                     continue;
                 }
                 Err(e) => return Err(e),
+            };
+            if let Err(e) = added {
+                let failure = permanent_failure(&e).ok_or(e)?;
+                report_failure(
+                    &runtime,
+                    give_up,
+                    &link,
+                    reconnect,
+                    &task,
+                    options,
+                    incarnation,
+                    failure,
+                )?;
+                continue;
             }
         }
         // A reward server that fails (restarting, say) is waited for: the same task is rolled
-        // out again from its seed, up to the give-up time.
+        // out again from its seed, up to the give-up time. A failure that rolling out again
+        // cannot fix goes back to the learner with the task.
         let retry_start = Instant::now();
-        let sampled = loop {
+        let rolled = loop {
             match worker.roll_out(&task, &scorer) {
-                Err(ActorError::Scorer(e)) if retry_start.elapsed() < give_up => {
+                Err(ActorError::Scorer(e))
+                    if !e.is_permanent() && retry_start.elapsed() < give_up =>
+                {
                     tracing::warn!(task = task.task_id, error = %e, "reward server failed; rolling out again");
                     std::thread::sleep(Duration::from_millis(500));
                 }
-                other => break other?,
+                other => break other,
+            }
+        };
+        let sampled = match rolled {
+            Ok(s) => s,
+            Err(e) => {
+                let failure = permanent_failure(&e).ok_or(e)?;
+                report_failure(
+                    &runtime,
+                    give_up,
+                    &link,
+                    reconnect,
+                    &task,
+                    options,
+                    incarnation,
+                    failure,
+                )?;
+                continue;
             }
         };
         let batch = pb::TrajectoryBatch {
@@ -285,6 +319,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             skipped: sampled.skipped as u32,
             candidates_scored: sampled.candidates_scored as u32,
             seconds: started.elapsed().as_secs_f64(),
+            failure: None,
         };
         let ack = retry_recovering(
             &runtime,
@@ -307,6 +342,60 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
     }
     tracing::info!(actor = %options.id, tasks = summary.tasks, trajectories = summary.trajectories, "actor done");
     Ok(summary)
+}
+
+/// The report of a task failure that rolling out again cannot fix: a permanent refusal by the
+/// reward server, or a task this actor cannot use (its scene does not load, its features or
+/// policy do not fit). `None` for a transient failure.
+fn permanent_failure(e: &ActorError) -> Option<pb::TaskFailure> {
+    match e {
+        ActorError::Scorer(s) if s.is_permanent() => Some(pb::TaskFailure {
+            code: s.code().to_string(),
+            message: s.message().to_string(),
+        }),
+        ActorError::Invalid(m) => Some(pb::TaskFailure {
+            code: "INVALID_TASK".to_string(),
+            message: m.clone(),
+        }),
+        _ => None,
+    }
+}
+
+/// Tells the learner that `task` failed for good (it decides whether to issue the task once
+/// more or to fail the run).
+#[allow(clippy::too_many_arguments)]
+fn report_failure(
+    runtime: &tokio::runtime::Runtime,
+    give_up: Duration,
+    link: &std::cell::RefCell<LearnerLink>,
+    reconnect: impl FnMut(),
+    task: &pb::RolloutTask,
+    options: &WorkerOptions,
+    incarnation: u64,
+    failure: pb::TaskFailure,
+) -> Result<()> {
+    tracing::error!(task = task.task_id, scene = %task.scene_id, code = %failure.code, error = %failure.message, "the task cannot be rolled out; reporting it to the learner");
+    let batch = pb::TrajectoryBatch {
+        task_id: task.task_id,
+        actor_id: options.id.clone(),
+        policy_version: task.policy_version,
+        incarnation,
+        failure: Some(failure),
+        ..Default::default()
+    };
+    let ack = retry_recovering(
+        runtime,
+        give_up,
+        "reporting a failed task",
+        || {
+            let mut link = link.borrow().clone();
+            let batch = batch.clone();
+            async move { link.submit(batch).await }
+        },
+        reconnect,
+    )?;
+    tracing::warn!(task = task.task_id, reason = %ack.reason, "the learner took the report");
+    Ok(())
 }
 
 /// The actor's caches: policy versions and scenes.
@@ -335,6 +424,11 @@ impl Worker {
         task: &pb::RolloutTask,
         scorer: &RemoteScorer,
     ) -> Result<crate::rollout::Sampled> {
+        // For the fail-fast tests: `FAILPOINTS=actor-roll-out=return(WHY)` makes every task
+        // unusable, a deterministic failure the learner must end the run with.
+        fail::fail_point!("actor-roll-out", |why: Option<String>| Err(
+            ActorError::Invalid(why.unwrap_or_else(|| "fail point actor-roll-out".into()))
+        ));
         let id = &task.scene_id;
         if !self.scenes.contains_key(id) {
             let scene = self.dataset.load_scene(id).map_err(|e| {

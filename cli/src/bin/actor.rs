@@ -42,6 +42,8 @@ struct Args {
 fn main() -> anyhow::Result<()> {
     process::init_tracing();
     let _failpoints = process::failpoints();
+    // For the tests of the supervisor's restart budget: `FAILPOINTS=actor-start=panic`.
+    fail::fail_point!("actor-start");
     let args = Args::parse();
     let stop = process::stop_on_signals()?;
     let security = args.security.load()?;

@@ -121,7 +121,7 @@ fn main() -> anyhow::Result<()> {
         })?;
         foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
     }
-    let result = serve(
+    let result = match serve(
         ServeOptions {
             dataset,
             run: args.run.clone(),
@@ -138,7 +138,16 @@ fn main() -> anyhow::Result<()> {
             },
         },
         stop,
-    )?;
+    ) {
+        Ok(r) => r,
+        Err(e @ foundobj_learner::LearnerError::TaskFailed(_)) => {
+            // Retrying cannot fix it: a distinct status tells the supervisor not to restart.
+            tracing::error!(error = %e, "the run failed");
+            eprintln!("learner: {e}");
+            std::process::exit(foundobj_learner::server::EXIT_RUN_FAILED);
+        }
+        Err(e) => return Err(e.into()),
+    };
     if let Some(r) = result {
         tracing::info!(
             ap = r.pseudo.ap,

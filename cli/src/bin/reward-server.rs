@@ -41,8 +41,9 @@ struct Args {
     #[arg(long)]
     cuda: Option<usize>,
     /// How the rewards combine; `or`, `and` and `geometric-only` use the centre field.
-    #[arg(long, value_enum, default_value_t = Rule::Or)]
-    rule: Rule,
+    /// Default: the rule of --config, else `or`.
+    #[arg(long, value_enum)]
+    rule: Option<Rule>,
     /// Cut-cost variant: the released code (`official`) or the paper.
     #[arg(long, value_enum, default_value_t = Variant::Official)]
     variant: Variant,
@@ -112,12 +113,15 @@ fn scoring_config(args: &Args) -> anyhow::Result<ScoringConfig> {
         }
         None => ScoringConfig::default(),
     };
-    config.rule = match args.rule {
-        Rule::Or => RewardRule::Or,
-        Rule::And => RewardRule::And,
-        Rule::GeometricOnly => RewardRule::GeometricOnly,
-        Rule::SemanticOnly => RewardRule::SemanticOnly,
-    };
+    // A flag given overrides the file; a flag not given does not.
+    if let Some(rule) = args.rule {
+        config.rule = match rule {
+            Rule::Or => RewardRule::Or,
+            Rule::And => RewardRule::And,
+            Rule::GeometricOnly => RewardRule::GeometricOnly,
+            Rule::SemanticOnly => RewardRule::SemanticOnly,
+        };
+    }
     if matches!(args.variant, Variant::Paper) {
         config.cut_cost = CutCostConfig {
             bank_size: config.cut_cost.bank_size,
@@ -125,6 +129,32 @@ fn scoring_config(args: &Args) -> anyhow::Result<ScoringConfig> {
         };
     }
     Ok(config)
+}
+
+/// Preflight: a dataset with no semantic features at all cannot serve a rule that needs them
+/// (every candidate would be refused); a dataset with some scenes without them is served, and
+/// those scenes named in the log.
+fn check_features(dataset: &Dataset, rule: RewardRule) -> anyhow::Result<()> {
+    if !rule.uses_semantic() {
+        return Ok(());
+    }
+    let names = dataset.scene_names();
+    let without: Vec<&String> = names.iter().filter(|s| !dataset.has_features(s)).collect();
+    if !names.is_empty() && without.len() == names.len() {
+        anyhow::bail!(
+            "dataset {} has no semantic features, and the {rule} rule needs them: start the \
+             server with --rule geometric-only, or project features with `foundobj features \
+             project`",
+            dataset.root().display()
+        );
+    }
+    if !without.is_empty() {
+        tracing::warn!(
+            scenes = ?without,
+            "these scenes have no semantic features: the {rule} rule refuses their candidates"
+        );
+    }
+    Ok(())
 }
 
 fn init_tracing(format: LogFormat) {
@@ -171,8 +201,20 @@ async fn main() -> anyhow::Result<()> {
         }
     }
     let config = scoring_config(&args)?;
+    let dataset = match &args.dataset {
+        Some(dir) => {
+            Some(Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?)
+        }
+        None => None,
+    };
+    if let Some(ds) = &dataset {
+        check_features(ds, config.rule)?;
+    }
+    tracing::info!(rule = %config.rule, "reward rule");
     let center_field = args.center_field.clone().or_else(|| {
-        (!matches!(args.rule, Rule::SemanticOnly))
+        config
+            .rule
+            .uses_geometric()
             .then(foundobj_models::center_field::default_checkpoint)
     });
     let core = match &center_field {
@@ -192,12 +234,6 @@ async fn main() -> anyhow::Result<()> {
         None => ScoringCore::new(config),
     };
     let core = Arc::new(core.context("starting the scoring core")?);
-    let dataset = match &args.dataset {
-        Some(dir) => {
-            Some(Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?)
-        }
-        None => None,
-    };
     if let Some(ds) = &dataset {
         let ids = if args.preload.iter().any(|s| s == "all") {
             ds.scene_names()

@@ -135,6 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if scenes.is_empty() {
         bail!("no scenes to segment in {}", args.dataset.display());
     }
+    // Preflight: every scene loads before the first is segmented.
+    dataset.validate_scenes(&scenes)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let options = SegmentOptions {

@@ -69,7 +69,7 @@ pub struct ScenesArgs {
     /// Rooms in the val split (default: a quarter, the last ones).
     #[arg(long)]
     pub val_scenes: Option<usize>,
-    /// Dimension of the simulated semantic features.
+    /// Dimension of the simulated semantic features (0: none, as a scan without images).
     #[arg(long, default_value_t = 32)]
     pub feature_dim: usize,
     /// Fewest vertices per room.

@@ -106,13 +106,16 @@ pub fn write_synthetic_dataset(
             let prepared = prepare_scene(&name, &room.mesh, None, &params.prepare)?;
             let mut scene = prepared.scene;
             let k = scene.num_superpoints();
-            scene.sp_feature = Some(simulate_sp_features(
-                &room,
-                &scene.superpoint,
-                k,
-                &features,
-                derive_seed(params.seed, 2, i as u64),
-            )?);
+            // Dimension 0: no semantic features, as a user's scan without images.
+            if features.dim > 0 {
+                scene.sp_feature = Some(simulate_sp_features(
+                    &room,
+                    &scene.superpoint,
+                    k,
+                    &features,
+                    derive_seed(params.seed, 2, i as u64),
+                )?);
+            }
             dataset.write_scene(&scene)?;
             dataset.write_gt(&name, &room.gt_values())?;
             on_scene(&name);

@@ -447,6 +447,7 @@ fn trajectory_batch(dir: &Path) -> Result<()> {
         skipped: 2,
         candidates_scored: 9,
         seconds: 0.5,
+        failure: None,
     };
     write(
         dir,

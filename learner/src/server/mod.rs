@@ -81,11 +81,18 @@ impl Default for GrpcOptions {
     }
 }
 
+/// The learner's exit status when the run failed for good ([`LearnerError::TaskFailed`]):
+/// `foundobj train` stops the run instead of restarting the learner.
+pub const EXIT_RUN_FAILED: i32 = 3;
+
 /// `status.json`: what the run is doing, rewritten after every iteration.
 #[derive(Debug, Clone, Serialize)]
 pub struct Status {
-    /// `training` or `done`.
+    /// `training`, `done`, or `failed` (then `error` says why).
     pub state: &'static str,
+    /// Why the run failed (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
     /// Iterations completed.
     pub iteration: u64,
     /// Iterations the run is configured for.
@@ -290,8 +297,10 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     // Tell the actors, wait (a completed run only) until each has heard it, then stop serving.
     state.finish();
     let finishing = Instant::now();
-    while result.is_ok()
-        && learner.done()
+    // A complete run, or one that failed for good: the actors should stop, not retry.
+    let over =
+        (result.is_ok() && learner.done()) || matches!(result, Err(LearnerError::TaskFailed(_)));
+    while over
         && !stop.load(Ordering::Acquire)
         && finishing.elapsed() < options.finish_grace
         && state.actors_not_told(options.finish_grace) > 0
@@ -334,6 +343,16 @@ fn write_status(
     st: &'static str,
     totals: &Totals,
 ) -> Result<()> {
+    write_status_with(learner, state, st, None, totals)
+}
+
+fn write_status_with(
+    learner: &Learner<'_>,
+    state: &LearnerState,
+    st: &'static str,
+    error: Option<String>,
+    totals: &Totals,
+) -> Result<()> {
     let last = learner.metrics().rows().last();
     let get = |c: &str| last.and_then(|r| r.get(c));
     let (book, unknown) = {
@@ -342,6 +361,7 @@ fn write_status(
     };
     let status = Status {
         state: st,
+        error,
         iteration: learner.iteration(),
         iterations: learner.config().iterations,
         elapsed_s: learner.elapsed_s(),
@@ -375,21 +395,37 @@ fn publish(learner: &Learner<'_>, state: &LearnerState) -> Result<()> {
     Ok(())
 }
 
-/// The training loop of the learner process.
+/// The training loop of the learner process; a run that fails for good
+/// ([`LearnerError::TaskFailed`]) says so in `status.json` (`state = "failed"`, `error`).
 fn drive(
     learner: &mut Learner<'_>,
     state: &LearnerState,
     rx: &std::sync::mpsc::Receiver<Completed>,
     stop: &AtomicBool,
 ) -> Result<Option<PseudoEval>> {
-    publish(learner, state)?;
-    let mut plans: VecDeque<Plan> = VecDeque::new();
-    let mut arrivals: HashMap<u64, Arrivals> = HashMap::new();
     let mut totals = Totals {
         resumed_from: learner.iteration(),
         ..Totals::default()
     };
-    write_status(learner, state, "training", &totals)?;
+    let result = drive_iterations(learner, state, rx, stop, &mut totals);
+    if let Err(e @ LearnerError::TaskFailed(_)) = &result {
+        write_status_with(learner, state, "failed", Some(e.to_string()), &totals)?;
+    }
+    result
+}
+
+/// The iterations of [`drive`].
+fn drive_iterations(
+    learner: &mut Learner<'_>,
+    state: &LearnerState,
+    rx: &std::sync::mpsc::Receiver<Completed>,
+    stop: &AtomicBool,
+    totals: &mut Totals,
+) -> Result<Option<PseudoEval>> {
+    publish(learner, state)?;
+    let mut plans: VecDeque<Plan> = VecDeque::new();
+    let mut arrivals: HashMap<u64, Arrivals> = HashMap::new();
+    write_status(learner, state, "training", totals)?;
     'run: while !learner.done() && !stop.load(Ordering::Acquire) {
         let config = learner.config();
         let ahead = (learner.iteration() + 1 + config.max_policy_lag).min(config.iterations);
@@ -408,6 +444,9 @@ fn drive(
             }
             if stop.load(Ordering::Acquire) {
                 break 'run;
+            }
+            if let Some(failure) = state.failure() {
+                return Err(LearnerError::TaskFailed(failure));
             }
             match rx.recv_timeout(Duration::from_millis(200)) {
                 Ok(c) => {
@@ -459,10 +498,10 @@ fn drive(
         learner.finish(plan, results, Some(stats))?;
         publish(learner, state)?;
         learner.after_iteration()?;
-        write_status(learner, state, "training", &totals)?;
+        write_status(learner, state, "training", totals)?;
     }
     let evaluation = learner.conclude()?;
-    write_status(learner, state, "done", &totals)?;
+    write_status(learner, state, "done", totals)?;
     Ok(evaluation)
 }
 

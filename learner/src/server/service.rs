@@ -19,7 +19,7 @@ use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
 use super::policy::PolicyBoard;
-use super::tasks::{Holder, Lookup, TaskBook};
+use super::tasks::{Failed, FailureReport, Holder, Lookup, RunFailure, TaskBook};
 
 /// What every joining actor is told.
 #[derive(Debug, Clone)]
@@ -74,6 +74,8 @@ pub struct LearnerState {
     actors: Mutex<HashMap<String, (u64, Instant)>>,
     /// Actors NextTask has answered `finished`.
     told_finished: Mutex<HashSet<String>>,
+    /// Set when a task failed for good: the training loop stops with it.
+    failure: Mutex<Option<RunFailure>>,
 }
 
 impl LearnerState {
@@ -98,6 +100,7 @@ impl LearnerState {
             completions: Mutex::new(completions),
             actors: Mutex::new(HashMap::new()),
             told_finished: Mutex::new(HashSet::new()),
+            failure: Mutex::new(None),
         }
     }
 
@@ -122,6 +125,11 @@ impl LearnerState {
 
     fn seen(&self, actor: &str, incarnation: u64) {
         lock(&self.actors).insert(actor.to_string(), (incarnation, Instant::now()));
+    }
+
+    /// The task failure that stops the run, once one has been reported often enough.
+    pub fn failure(&self) -> Option<RunFailure> {
+        lock(&self.failure).clone()
     }
 
     /// Marks the run over and wakes every waiting call.
@@ -201,6 +209,9 @@ impl LearnerState {
         if self.finished.load(Ordering::Acquire) {
             return refuse("the run is over".into());
         }
+        if let Some(failure) = &batch.failure {
+            return self.task_failed(&batch, failure);
+        }
         let task = match lock(&self.book).lookup(batch.task_id) {
             Lookup::Open(t) => t,
             Lookup::Duplicate => {
@@ -264,6 +275,41 @@ impl LearnerState {
         pb::SubmitAck {
             accepted: true,
             reason: String::new(),
+        }
+    }
+
+    /// An actor's report that it cannot roll out a task: the task is tried once more, and a
+    /// second report fails the run (the training loop reads [`LearnerState::failure`]).
+    fn task_failed(&self, batch: &pb::TrajectoryBatch, failure: &pb::TaskFailure) -> pb::SubmitAck {
+        tracing::warn!(
+            task = batch.task_id,
+            actor = %batch.actor_id,
+            code = %failure.code,
+            message = %failure.message,
+            "an actor cannot roll out a task"
+        );
+        let report = FailureReport {
+            actor: batch.actor_id.clone(),
+            code: failure.code.clone(),
+            message: failure.message.clone(),
+        };
+        let outcome = lock(&self.book).fail(batch.task_id, report);
+        let reason = match outcome {
+            Failed::Retry => {
+                self.task_ready.notify_waiters();
+                format!("task {} failed; it is issued once more", batch.task_id)
+            }
+            Failed::Fatal(run_failure) => {
+                tracing::error!(%run_failure, "failing the run");
+                let reason = format!("the run is failing: {run_failure}");
+                lock(&self.failure).get_or_insert(run_failure);
+                reason
+            }
+            Failed::NotOpen => format!("task {} is not open", batch.task_id),
+        };
+        pb::SubmitAck {
+            accepted: false,
+            reason,
         }
     }
 

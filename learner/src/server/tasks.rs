@@ -35,7 +35,69 @@ pub struct OpenTask {
     pub deadline: Option<Instant>,
     /// Times it was handed out.
     pub handed_out: u32,
+    /// Actors' reports that they cannot roll it out (see [`TaskBook::fail`]).
+    pub failures: Vec<FailureReport>,
 }
+
+/// An actor's report that it cannot roll out a task and that retrying will not help (the
+/// reward server refused its candidates for good, its scene does not load, …).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FailureReport {
+    /// The reporting actor.
+    pub actor: String,
+    /// The failure's class (`INVALID_ARGUMENT`, `NOT_FOUND`, `FAILED_PRECONDITION`,
+    /// `UNAUTHENTICATED`, `INVALID_TASK`).
+    pub code: String,
+    /// What went wrong.
+    pub message: String,
+}
+
+/// A task that failed for good: the run cannot progress past its iteration.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunFailure {
+    /// The task id.
+    pub task: u64,
+    /// Its iteration.
+    pub iteration: u64,
+    /// Its scene.
+    pub scene: String,
+    /// Every report on it, oldest first.
+    pub reports: Vec<FailureReport>,
+}
+
+impl std::fmt::Display for RunFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let last = self.reports.last();
+        let mut actors: Vec<&str> = self.reports.iter().map(|r| r.actor.as_str()).collect();
+        actors.dedup();
+        write!(
+            f,
+            "task {} of iteration {} (scene {}) failed {} times ({}), and retrying cannot fix it: {}: {}",
+            self.task,
+            self.iteration,
+            self.scene,
+            self.reports.len(),
+            actors.join(", "),
+            last.map_or("", |r| r.code.as_str()),
+            last.map_or("", |r| r.message.as_str()),
+        )
+    }
+}
+
+/// What a failure report leads to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Failed {
+    /// The first report: the task goes back to the front of the queue for one more try.
+    Retry,
+    /// The task failed again: the run must stop.
+    Fatal(RunFailure),
+    /// The task is not open (closed, or not of this run): the report changes nothing.
+    NotOpen,
+}
+
+/// Reports on one task after which the run is failed: two actors, or one actor twice, met
+/// the same permanent error.
+pub const FAILURES_TO_FAIL_THE_RUN: usize = 2;
 
 impl OpenTask {
     /// The iteration the task belongs to.
@@ -117,6 +179,7 @@ impl TaskBook {
                 holder: None,
                 deadline: None,
                 handed_out: 0,
+                failures: Vec::new(),
             },
         );
         self.pending.push_back(id);
@@ -231,6 +294,25 @@ impl TaskBook {
         }
     }
 
+    /// Records `report` against open task `task_id`: the first report puts the task back at
+    /// the front of the queue, the [`FAILURES_TO_FAIL_THE_RUN`]th fails the run.
+    pub fn fail(&mut self, task_id: u64, report: FailureReport) -> Failed {
+        let Some(task) = self.open.get_mut(&task_id) else {
+            return Failed::NotOpen;
+        };
+        task.failures.push(report);
+        if task.failures.len() >= FAILURES_TO_FAIL_THE_RUN {
+            return Failed::Fatal(RunFailure {
+                task: task_id,
+                iteration: task.message.iteration,
+                scene: task.message.scene_id.clone(),
+                reports: task.failures.clone(),
+            });
+        }
+        self.requeue(task_id);
+        Failed::Retry
+    }
+
     /// The counters of `iteration`.
     pub fn counters(&self, iteration: u64) -> Counters {
         self.counters.get(&iteration).copied().unwrap_or_default()
@@ -304,6 +386,43 @@ mod tests {
         assert!(book.take(holder("x", 1), DEADLINE, now).is_none());
         assert_eq!(book.counters(1), Counters::default());
         assert_eq!(book.open_tasks(), 2);
+    }
+
+    #[test]
+    fn a_task_that_fails_twice_fails_the_run_and_once_is_retried_first() {
+        let mut book = TaskBook::default();
+        let id = book.add(task(2), 0, LIMITS);
+        let other = book.add(task(2), 1, LIMITS);
+        let now = Instant::now();
+        book.take(holder("a", 1), DEADLINE, now).unwrap();
+        let report = |actor: &str| FailureReport {
+            actor: actor.into(),
+            code: "INVALID_ARGUMENT".into(),
+            message: "scene \"s\" has no semantic features".into(),
+        };
+        // The first report puts the task back at the front, ahead of the other task.
+        assert_eq!(book.fail(id, report("a")), Failed::Retry);
+        assert_eq!(
+            book.take(holder("b", 1), DEADLINE, now).unwrap().task_id,
+            id
+        );
+        let Failed::Fatal(failure) = book.fail(id, report("b")) else {
+            panic!("the second report must fail the run");
+        };
+        assert_eq!((failure.task, failure.iteration), (id, 2));
+        assert_eq!(failure.scene, "s");
+        assert_eq!(failure.reports, vec![report("a"), report("b")]);
+        let text = failure.to_string();
+        assert!(
+            text.contains("failed 2 times (a, b)") && text.contains("INVALID_ARGUMENT: scene"),
+            "{text}"
+        );
+        // A report on a closed or unknown task changes nothing.
+        assert!(book.close(other).is_some());
+        assert_eq!(book.fail(other, report("a")), Failed::NotOpen);
+        assert_eq!(book.fail(999_999, report("a")), Failed::NotOpen);
+        // Failure reports are not counted as malformed submissions.
+        assert_eq!(book.counters(2).rejected, 0);
     }
 
     #[test]

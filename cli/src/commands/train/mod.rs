@@ -9,6 +9,7 @@
 //! `metrics.csv`, `plots/`, `status.json` and, when the dataset has `gt/`, `eval.json` with the
 //! AP of the pseudo masks; a supervised run adds `logs/`, `processes.json` and `summary.json`.
 
+pub mod preflight;
 pub mod single;
 mod supervise;
 
@@ -93,6 +94,13 @@ pub struct Args {
     /// Seconds an actor may hold a task before it is issued again.
     #[arg(long, default_value_t = 120.0)]
     pub task_deadline_s: f64,
+    /// Restart budget of a supervised run: a process restarted more than N times within
+    /// --restart-window-min minutes stops the run with the last lines of its log.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub max_restarts: u32,
+    /// The window of --max-restarts, minutes.
+    #[arg(long, value_name = "M", default_value_t = 10.0)]
+    pub restart_window_min: f64,
 }
 
 /// The run's config.toml.
@@ -164,11 +172,24 @@ pub fn config_from_file(dataset: &Path, file: Option<&Path>) -> anyhow::Result<R
     })
 }
 
+/// Whether the TOML file at `path` sets `reward.rule`.
+fn sets_rule(path: &Path) -> bool {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+        .is_some_and(|t| {
+            t.get("reward")
+                .and_then(toml::Value::as_table)
+                .is_some_and(|r| r.contains_key("rule"))
+        })
+}
+
 /// The effective configuration of a run from the flags, `--config` and (with `--resume`)
-/// the run's own config.toml.
-fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
+/// the run's own config.toml, and whether the reward rule was chosen (by a flag or a file)
+/// rather than left at its default.
+fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(RunConfig, bool)> {
     let run_config = out.join("config.toml");
-    let file = if args.resume {
+    let (file, rule_given) = if args.resume {
         if !run_config.is_file() {
             bail!(
                 "--resume: {} does not exist (is {} a run folder?)",
@@ -176,10 +197,12 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
                 out.display()
             );
         }
-        Some(read_toml(&run_config)?)
+        (Some(read_toml(&run_config)?), true)
     } else {
-        args.config.as_deref().map(read_toml).transpose()?
+        let given = args.config.as_deref().is_some_and(sets_rule);
+        (args.config.as_deref().map(read_toml).transpose()?, given)
     };
+    let rule_given = rule_given || args.reward_rule.is_some();
     let (file_dataset, train, reward) = match file {
         Some(f) => (f.dataset, f.train, f.reward),
         None => (None, None, None),
@@ -217,13 +240,13 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<RunConfig> {
             .parse()
             .map_err(|e| anyhow::anyhow!("--reward-rule: {e}"))?;
     }
-    Ok(config)
+    Ok((config, rule_given))
 }
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(default_run_dir);
-    let config = effective_config(&args, &out)?;
+    let (mut config, rule_given) = effective_config(&args, &out)?;
     let run_config = out.join("config.toml");
     if !args.resume && run_config.exists() {
         bail!(
@@ -245,8 +268,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let dataset = Dataset::open(&config.dataset)
         .with_context(|| format!("opening dataset {}", config.dataset.display()))?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let text = toml::to_string(&config).context("encoding config.toml")?;
+    let adjustment = preflight::check(
+        &mut config,
+        rule_given,
+        &dataset,
+        args.center_field.as_deref(),
+        &out,
+    )?;
+    let mut text = String::new();
+    if let Some(a) = &adjustment {
+        eprintln!("{}", a.note);
+        tracing::info!(note = %a.note, "configuration adjusted");
+        text.push_str(&format!("# {}\n", a.note));
+    }
+    text.push_str(&toml::to_string(&config).context("encoding config.toml")?);
     foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
     if args.single_process {
         single::run(&args, &out, &config, dataset)

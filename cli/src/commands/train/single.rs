@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use anyhow::Context;
-use foundobj_actor::remote::{scoring_candidate, verdict};
-use foundobj_actor::{Candidate, RewardScorer, RewardVerdict};
+use foundobj_actor::remote::{score_error, scoring_candidate, verdict};
+use foundobj_actor::{Candidate, RewardScorer, RewardVerdict, ScoreError};
 use foundobj_core::dataset::Dataset;
 use foundobj_learner::train::{BankPersistence, Trainer, training_scenes};
 use foundobj_learner::{LearnerError, Result as LearnerResult};
@@ -17,12 +17,12 @@ use super::{Args, RunConfig};
 pub struct CoreScorer(pub ScoringCore);
 
 impl RewardScorer for CoreScorer {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, String>> {
+    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
         let converted: Vec<scoring::Candidate> = candidates.iter().map(scoring_candidate).collect();
         self.0
             .score(&converted)
             .into_iter()
-            .map(|r| r.map(|s| verdict(&s)).map_err(|e| e.to_string()))
+            .map(|r| r.map(|s| verdict(&s)).map_err(score_error))
             .collect()
     }
 }

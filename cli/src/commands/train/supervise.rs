@@ -5,13 +5,22 @@
 //!
 //! Children run in their own process group, so Ctrl-C reaches only the supervisor, which
 //! then stops the learner first (it checkpoints the last finished iteration), then the
-//! actors and the reward server. Each child's stderr goes to `RUN/logs/NAME.log`;
-//! `RUN/processes.json` names the live pids.
+//! actors and the reward server. A second Ctrl-C kills every child's process group before
+//! the supervisor exits, and each child is started with a parent-death signal (SIGKILL), so
+//! even a supervisor killed with SIGKILL leaves no process behind. Each child's stderr goes
+//! to `RUN/logs/NAME.log`; `RUN/processes.json` names the live pids.
+//!
+//! Restarts follow a budget, like a crash-loop back-off: a process restarted more than
+//! `--max-restarts` times within `--restart-window-min` minutes stops the run with the last
+//! lines of its log, and restarts after the first in a window wait 1, 2, 4, … s (at most
+//! 30 s). A learner that exits with [`EXIT_RUN_FAILED`] (a task failed the same way twice:
+//! retrying cannot fix it) stops the run at once with its reason.
 
+use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -23,6 +32,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::{Args, RunConfig, Transport};
+use foundobj_learner::server::EXIT_RUN_FAILED;
 use reward_server::scoring::RewardRule;
 
 /// One supervised child.
@@ -32,7 +42,36 @@ struct Proc {
     log: PathBuf,
     child: Option<Child>,
     restarts: u32,
+    /// When the restarts of the current window happened.
+    recent_restarts: VecDeque<Instant>,
+    /// When a restart that waits out its back-off is due.
+    restart_due: Option<Instant>,
     exited: Option<std::process::ExitStatus>,
+}
+
+/// How often a child may be restarted (`--max-restarts` within `--restart-window-min`).
+#[derive(Debug, Clone, Copy)]
+struct RestartBudget {
+    max: u32,
+    window: Duration,
+}
+
+/// Longest wait before a restart.
+const MAX_BACKOFF: Duration = Duration::from_secs(30);
+
+/// The pids (= process group ids) of the children alive now, for the forced exit of a second
+/// Ctrl-C.
+static CHILDREN: std::sync::Mutex<Vec<i32>> = std::sync::Mutex::new(Vec::new());
+
+fn children() -> std::sync::MutexGuard<'static, Vec<i32>> {
+    CHILDREN.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Kills the process group of every child still registered (the forced exit).
+fn kill_children() {
+    for &pid in children().iter() {
+        let _ = nix::sys::signal::killpg(Pid::from_raw(pid), Signal::SIGKILL);
+    }
 }
 
 /// The binary `name` beside this executable.
@@ -59,8 +98,59 @@ impl Proc {
             log: logs.join(format!("{name}.log")),
             child: None,
             restarts: 0,
+            recent_restarts: VecDeque::new(),
+            restart_due: None,
             exited: None,
         })
+    }
+
+    /// Books a restart against `budget`: the time it may start (after the back-off), or the
+    /// error that stops the run when the budget is spent.
+    fn book_restart(
+        &mut self,
+        budget: RestartBudget,
+        status: ExitStatus,
+    ) -> anyhow::Result<Instant> {
+        let now = Instant::now();
+        while self
+            .recent_restarts
+            .front()
+            .is_some_and(|&t| now.duration_since(t) > budget.window)
+        {
+            self.recent_restarts.pop_front();
+        }
+        if self.recent_restarts.len() as u32 >= budget.max {
+            bail!(
+                "{} exited ({status}) after {} restarts within {:.0} min (--max-restarts {} \
+                 --restart-window-min {}); the last lines of {}:\n{}",
+                self.name,
+                self.recent_restarts.len(),
+                budget.window.as_secs_f64() / 60.0,
+                budget.max,
+                budget.window.as_secs_f64() / 60.0,
+                self.log.display(),
+                tail(&self.log)
+            );
+        }
+        let backoff = match self.recent_restarts.len() {
+            0 => Duration::ZERO,
+            n => Duration::from_secs(1 << (n - 1).min(5)).min(MAX_BACKOFF),
+        };
+        self.recent_restarts.push_back(now);
+        self.restarts += 1;
+        Ok(now + backoff)
+    }
+
+    /// The last line of the child's log (the reason it exited, as often as not).
+    fn last_log_line(&self) -> String {
+        tail(&self.log)
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("")
+            .chars()
+            .take(160)
+            .collect()
     }
 
     /// Starts the process; with `wait_listening`, waits (up to `timeout`) for its
@@ -71,14 +161,32 @@ impl Proc {
             .append(true)
             .open(&self.log)
             .with_context(|| format!("opening {}", self.log.display()))?;
-        let mut child = Command::new(&self.command[0])
+        let supervisor = std::process::id();
+        let mut command = Command::new(&self.command[0]);
+        command
             .args(&self.command[1..])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(log)
-            .process_group(0)
+            .process_group(0);
+        // SAFETY: between fork and exec the hook calls only async-signal-safe functions
+        // (prctl, getppid) and allocates nothing.
+        unsafe {
+            command.pre_exec(move || {
+                // The child dies with the supervisor (with the thread that started it: every
+                // child is started from the supervising thread). A supervisor that died before
+                // the signal was armed leaves the child to init: it exits at once.
+                nix::sys::prctl::set_pdeathsig(Signal::SIGKILL).map_err(std::io::Error::from)?;
+                if nix::unistd::getppid().as_raw() as u32 != supervisor {
+                    return Err(std::io::Error::other("the supervisor is gone"));
+                }
+                Ok(())
+            });
+        }
+        let mut child = command
             .spawn()
             .with_context(|| format!("starting {}", self.command[0]))?;
+        children().push(child.id() as i32);
         let stdout = child.stdout.take().expect("piped");
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
@@ -129,6 +237,8 @@ impl Proc {
             && let Ok(Some(status)) = child.try_wait()
         {
             self.exited = Some(status);
+            let pid = child.id() as i32;
+            children().retain(|&p| p != pid);
         }
         self.exited
     }
@@ -150,6 +260,8 @@ impl Proc {
                 self.signal(Signal::SIGKILL);
                 if let Some(c) = &mut self.child {
                     self.exited = c.wait().ok();
+                    let pid = c.id() as i32;
+                    children().retain(|&p| p != pid);
                 }
                 break;
             }
@@ -166,9 +278,18 @@ fn say(bar: &ProgressBar, line: impl AsRef<str>) {
 
 /// The last lines of a log file.
 fn tail(path: &Path) -> String {
+    const LINES: usize = 15;
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(15)..].join("\n")
+    let mut from = lines.len().saturating_sub(LINES);
+    // A panic's message, not the frames of its backtrace, says why the process died.
+    if let Some(panic) = lines[lines.len().saturating_sub(200)..]
+        .iter()
+        .rposition(|l| l.contains("panicked at"))
+    {
+        from = from.min(lines.len().saturating_sub(200) + panic);
+    }
+    lines[from..(from + LINES).min(lines.len())].join("\n")
 }
 
 /// A free loopback port (for a gRPC child that must keep its address across restarts).
@@ -179,24 +300,19 @@ fn free_port() -> anyhow::Result<u16> {
 }
 
 #[derive(Serialize)]
-struct Processes {
+struct ProcessesFile {
     supervisor: u32,
     reward_server: Option<u32>,
     learner: Option<u32>,
     actors: Vec<Option<u32>>,
 }
 
-fn write_processes(
-    out: &Path,
-    reward: &Proc,
-    learner: &Proc,
-    actors: &[Proc],
-) -> anyhow::Result<()> {
-    let p = Processes {
+fn write_processes(out: &Path, procs: &Processes) -> anyhow::Result<()> {
+    let p = ProcessesFile {
         supervisor: std::process::id(),
-        reward_server: reward.pid(),
-        learner: learner.pid(),
-        actors: actors.iter().map(Proc::pid).collect(),
+        reward_server: procs.reward.pid(),
+        learner: procs.learner.pid(),
+        actors: procs.actors.iter().map(Proc::pid).collect(),
     };
     foundobj_learner::pseudo::write_atomic(
         &out.join("processes.json"),
@@ -213,21 +329,23 @@ fn num(v: &Value, key: &str) -> Option<f64> {
     v.get(key).and_then(Value::as_f64)
 }
 
-/// Most restarts of one child before the run is given up.
-const MAX_RESTARTS: u32 = 20;
+/// The processes of a supervised run.
+struct Processes {
+    reward: Proc,
+    learner: Proc,
+    actors: Vec<Proc>,
+}
 
-/// Runs the supervised training.
-pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
-    if args.actors == 0 {
-        bail!("--actors must be at least 1");
-    }
-    let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let stop = foundobj::process::stop_on_signals()?;
+/// The reward server and the learner of a run, not started yet; the reward server's address
+/// for the actors.
+fn plan_processes(
+    args: &Args,
+    out: &Path,
+    config: &RunConfig,
+    logs: &Path,
+) -> anyhow::Result<(Proc, Proc, String)> {
     let tag = format!("foundobj-{}", std::process::id());
     let dataset = config.dataset.display().to_string();
-
-    // The reward server.
     let reward_toml = out.join("reward.toml");
     std::fs::write(&reward_toml, toml::to_string(&config.reward)?)
         .with_context(|| format!("writing {}", reward_toml.display()))?;
@@ -254,13 +372,11 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     {
         reward_args.extend(["--center-field".into(), cf.display().to_string()]);
     }
-    let mut reward = Proc::new("reward-server", "reward-server", reward_args, &logs)?;
+    let reward = Proc::new("reward-server", "reward-server", reward_args, logs)?;
     let reward_address = match args.transport {
         Transport::Shm => reward_listen.clone(),
         Transport::Grpc => format!("http://{reward_listen}"),
     };
-
-    // The learner.
     let learner_listen = match args.transport {
         Transport::Shm => format!("shm://{tag}-learner"),
         // A fixed port: a restarted learner must be where the actors look for it.
@@ -268,7 +384,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     };
     let mut learner_args = vec![
         "--dataset".into(),
-        dataset.clone(),
+        dataset,
         "--run".into(),
         out.display().to_string(),
         "--listen".into(),
@@ -281,9 +397,18 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     if args.resume {
         learner_args.push("--resume".into());
     }
-    let mut learner = Proc::new("learner", "learner", learner_args, &logs)?;
+    let learner = Proc::new("learner", "learner", learner_args, logs)?;
+    Ok((reward, learner, reward_address))
+}
 
-    let start = Instant::now();
+/// Starts the reward server, the learner and the actors.
+fn start_processes(
+    args: &Args,
+    out: &Path,
+    config: &RunConfig,
+    logs: &Path,
+) -> anyhow::Result<Processes> {
+    let (mut reward, mut learner, reward_address) = plan_processes(args, out, config, logs)?;
     reward.start(1, Duration::from_secs(300))?;
     let learner_address = match learner.start(1, Duration::from_secs(300)) {
         Ok(a) => a[0].replace("grpc://", "http://"),
@@ -293,6 +418,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
         }
     };
     let threads = config.train.threads.to_string();
+    let dataset = config.dataset.display().to_string();
     let mut actors: Vec<Proc> = (0..args.actors)
         .map(|i| {
             Proc::new(
@@ -310,127 +436,231 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
                     "--threads".into(),
                     threads.clone(),
                 ],
-                &logs,
+                logs,
             )
         })
         .collect::<anyhow::Result<_>>()?;
     for a in &mut actors {
         a.start(0, Duration::ZERO)?;
     }
-    write_processes(out, &reward, &learner, &actors)?;
+    let procs = Processes {
+        reward,
+        learner,
+        actors,
+    };
+    write_processes(out, &procs)?;
+    Ok(procs)
+}
+
+/// The progress line's text from `status.json`, with the restarts and the last error while
+/// the run is still trying.
+fn progress_message(s: &Value, restarts: u32, last_error: Option<&str>) -> String {
+    let f = |k: &str, p: usize| num(s, k).map_or("-".into(), |v| format!("{v:.p$}"));
+    let mut message = format!(
+        "success {} ({} at τ₀) reward {} lag {} traj/s {} actors {} pseudo {}",
+        f("success_rate", 2),
+        f("success_rate_at_default", 2),
+        f("mean_return", 2),
+        f("lag", 1),
+        f("trajectories_per_s", 1),
+        f("actors", 0),
+        f("pseudo_masks", 0)
+    );
+    if restarts > 0 {
+        message.push_str(&format!(" restarts {restarts}"));
+        if let Some(e) = last_error {
+            message.push_str(&format!(" (last: {e})"));
+        }
+    }
+    message
+}
+
+/// What the supervising loop tracks between ticks.
+struct Watch {
+    budget: RestartBudget,
+    interrupted: bool,
+    last_error: Option<String>,
+}
+
+impl Watch {
+    /// Handles a child that exited with `status` (not the learner finishing): books and
+    /// schedules its restart, or stops the run when the budget is spent.
+    fn exited(
+        &mut self,
+        bar: &ProgressBar,
+        p: &mut Proc,
+        status: ExitStatus,
+    ) -> anyhow::Result<()> {
+        let last = p.last_log_line();
+        self.last_error = Some(format!("{}: {status}: {last}", p.name));
+        let due = p.book_restart(self.budget, status)?;
+        let wait = due.saturating_duration_since(Instant::now());
+        say(
+            bar,
+            format!(
+                "{} exited ({status}); restarting it{}",
+                p.name,
+                if wait.is_zero() {
+                    String::new()
+                } else {
+                    format!(" in {:.0} s", wait.as_secs_f64())
+                }
+            ),
+        );
+        p.restart_due = Some(due);
+        Ok(())
+    }
+
+    /// One tick of the supervising loop: `Some(result)` when the run is over.
+    fn tick(
+        &mut self,
+        bar: &ProgressBar,
+        out: &Path,
+        procs: &mut Processes,
+    ) -> Option<anyhow::Result<()>> {
+        let now = Instant::now();
+        let Processes {
+            reward,
+            learner,
+            actors,
+        } = procs;
+        if learner.restart_due.is_none()
+            && let Some(status) = learner.poll()
+        {
+            if status.success() {
+                return Some(Ok(()));
+            }
+            if status.code() == Some(EXIT_RUN_FAILED) {
+                let why = read_status(out)
+                    .and_then(|s| s.get("error").and_then(Value::as_str).map(String::from))
+                    .unwrap_or_else(|| tail(&learner.log));
+                return Some(Err(anyhow::anyhow!(
+                    "the run failed and retrying cannot fix it: {why}"
+                )));
+            }
+            if self.interrupted {
+                return Some(Err(anyhow::anyhow!(
+                    "the learner failed ({status}); see {}:\n{}",
+                    learner.log.display(),
+                    tail(&learner.log)
+                )));
+            }
+            if let Err(e) = self.exited(bar, learner, status) {
+                return Some(Err(e));
+            }
+        }
+        if learner.restart_due.is_some_and(|t| t <= now) {
+            learner.restart_due = None;
+            // Resume from the last checkpoint (or start again when there is none yet); the
+            // actors reconnect to the same address and old tasks are refused by id.
+            if out.join("checkpoints/state.json").is_file()
+                && !learner.command.iter().any(|a| a == "--resume")
+            {
+                learner.command.push("--resume".into());
+            }
+            if let Err(e) = learner.start(1, Duration::from_secs(300)) {
+                return Some(Err(e));
+            }
+        }
+        if reward.restart_due.is_none()
+            && let Some(status) = reward.poll()
+            && let Err(e) = self.exited(bar, reward, status)
+        {
+            return Some(Err(e));
+        }
+        if reward.restart_due.is_some_and(|t| t <= now) {
+            reward.restart_due = None;
+            if let Err(e) = reward.start(1, Duration::from_secs(300)) {
+                return Some(Err(e));
+            }
+        }
+        for a in actors.iter_mut() {
+            if a.restart_due.is_none()
+                && !self.interrupted
+                && let Some(status) = a.poll()
+                && !status.success()
+                && let Err(e) = self.exited(bar, a, status)
+            {
+                return Some(Err(e));
+            }
+            if a.restart_due.is_some_and(|t| t <= now) {
+                a.restart_due = None;
+                if let Err(e) = a.start(0, Duration::ZERO) {
+                    return Some(Err(e));
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Runs the supervised training.
+pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
+    if args.actors == 0 {
+        bail!("--actors must be at least 1");
+    }
+    if !args.restart_window_min.is_finite() || args.restart_window_min < 0.0 {
+        bail!("--restart-window-min must be a number of minutes ≥ 0");
+    }
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let stop = foundobj::process::stop_on_signals_then(kill_children)?;
+    let start = Instant::now();
+    let mut procs = start_processes(args, out, config, &logs)?;
     eprintln!(
-        "training {} → {} with {} actor(s) over {}; logs in {}",
-        dataset,
+        "training {} → {} with {} actor(s) over {}, reward rule {}; logs in {}",
+        config.dataset.display(),
         out.display(),
         args.actors,
         match args.transport {
             Transport::Shm => "shared memory",
             Transport::Grpc => "gRPC",
         },
+        config.reward.rule,
         logs.display()
     );
-
     let bar = ProgressBar::new(config.train.iterations).with_style(
         ProgressStyle::with_template("{prefix} [{bar:25}] {pos}/{len} it {elapsed} {msg}")
             .expect("valid template")
             .progress_chars("=> "),
     );
     bar.set_prefix("train");
-    let mut interrupted = false;
+    let mut watch = Watch {
+        budget: RestartBudget {
+            max: args.max_restarts,
+            window: Duration::from_secs_f64(args.restart_window_min.max(0.0) * 60.0),
+        },
+        interrupted: false,
+        last_error: None,
+    };
     let outcome: anyhow::Result<()> = loop {
         std::thread::sleep(Duration::from_millis(250));
         if let Some(s) = read_status(out) {
             bar.set_position(num(&s, "iteration").unwrap_or(0.0) as u64);
-            let f = |k: &str, p: usize| num(&s, k).map_or("-".into(), |v| format!("{v:.p$}"));
-            bar.set_message(format!(
-                "success {} ({} at τ₀) reward {} lag {} traj/s {} actors {} pseudo {}",
-                f("success_rate", 2),
-                f("success_rate_at_default", 2),
-                f("mean_return", 2),
-                f("lag", 1),
-                f("trajectories_per_s", 1),
-                f("actors", 0),
-                f("pseudo_masks", 0)
-            ));
+            let restarts = procs.reward.restarts
+                + procs.learner.restarts
+                + procs.actors.iter().map(|a| a.restarts).sum::<u32>();
+            bar.set_message(progress_message(&s, restarts, watch.last_error.as_deref()));
         }
-        if stop.load(Ordering::Acquire) && !interrupted {
-            interrupted = true;
+        if stop.load(Ordering::Acquire) && !watch.interrupted {
+            watch.interrupted = true;
             say(
                 &bar,
                 "stopping: the learner checkpoints the last finished iteration",
             );
-            learner.signal(Signal::SIGTERM);
+            procs.learner.signal(Signal::SIGTERM);
         }
-        if let Some(status) = learner.poll() {
-            if status.success() {
-                break Ok(());
-            }
-            if interrupted || learner.restarts >= MAX_RESTARTS {
-                break Err(anyhow::anyhow!(
-                    "the learner failed ({status}); see {}:\n{}",
-                    learner.log.display(),
-                    tail(&learner.log)
-                ));
-            }
-            // Resume from the last checkpoint (or start again when there is none yet); the
-            // actors reconnect to the same address and old tasks are refused by id.
-            let resumable = out.join("checkpoints/state.json").is_file();
-            say(
-                &bar,
-                format!(
-                    "learner exited ({status}); restarting it {}",
-                    if resumable {
-                        "from its last checkpoint"
-                    } else {
-                        "from the start"
-                    }
-                ),
-            );
-            learner.restarts += 1;
-            if resumable && !learner.command.iter().any(|a| a == "--resume") {
-                learner.command.push("--resume".into());
-            }
-            if let Err(e) = learner.start(1, Duration::from_secs(300)) {
-                break Err(e);
-            }
-            write_processes(out, &reward, &learner, &actors)?;
+        if let Some(result) = watch.tick(&bar, out, &mut procs) {
+            break result;
         }
-        if let Some(status) = reward.poll() {
-            if reward.restarts >= MAX_RESTARTS {
-                break Err(anyhow::anyhow!(
-                    "the reward server keeps failing ({status})"
-                ));
-            }
-            say(
-                &bar,
-                format!("reward server exited ({status}); restarting it"),
-            );
-            reward.restarts += 1;
-            if let Err(e) = reward.start(1, Duration::from_secs(300)) {
-                break Err(e);
-            }
-            write_processes(out, &reward, &learner, &actors)?;
-        }
-        for a in &mut actors {
-            match a.poll() {
-                Some(status) if !status.success() && !interrupted => {
-                    if a.restarts >= MAX_RESTARTS {
-                        say(
-                            &bar,
-                            format!("{} keeps failing ({status}); not restarted", a.name),
-                        );
-                        continue;
-                    }
-                    say(&bar, format!("{} exited ({status}); restarting it", a.name));
-                    a.restarts += 1;
-                    a.start(0, Duration::ZERO)?;
-                }
-                _ => {}
-            }
-        }
-        write_processes(out, &reward, &learner, &actors)?;
+        write_processes(out, &procs)?;
     };
     bar.finish_and_clear();
+    let Processes {
+        mut reward,
+        mut learner,
+        mut actors,
+    } = procs;
     // The learner has told the actors the run is over; give them a moment, then stop them.
     let settle = Instant::now() + Duration::from_secs(5);
     while actors.iter_mut().any(|a| a.poll().is_none()) && Instant::now() < settle {
@@ -442,26 +672,36 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     learner.stop(Duration::from_secs(30));
     reward.stop(Duration::from_secs(10));
     let _ = std::fs::remove_file(out.join("processes.json"));
-    outcome?;
+    let procs = Processes {
+        reward,
+        learner,
+        actors,
+    };
+    let error = outcome.as_ref().err().map(|e| format!("{e:#}"));
     summarise(
         out,
-        &actors,
-        &reward,
-        &learner,
+        &procs,
         start.elapsed(),
-        interrupted,
-    )
+        watch.interrupted,
+        error.as_deref(),
+    )?;
+    outcome
 }
 
-/// Prints the summary and writes `summary.json`.
+/// Writes `summary.json` (with `error` when the run failed) and, for a run that did not fail,
+/// prints the summary.
 fn summarise(
     out: &Path,
-    actors: &[Proc],
-    reward: &Proc,
-    learner: &Proc,
+    procs: &Processes,
     wall: Duration,
     interrupted: bool,
+    error: Option<&str>,
 ) -> anyhow::Result<()> {
+    let Processes {
+        reward,
+        learner,
+        actors,
+    } = procs;
     let status = read_status(out).unwrap_or(Value::Null);
     let eval: Value = std::fs::read_to_string(out.join("eval.json"))
         .ok()
@@ -477,11 +717,15 @@ fn summarise(
         "learner_restarts": learner.restarts,
         "status": status,
         "eval": eval,
+        "error": error,
     });
     foundobj_learner::pseudo::write_atomic(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
+    if error.is_some() {
+        return Ok(());
+    }
     let f = |v: &Value, k: &str| num(v, k).map_or("-".into(), |x| format!("{x:.3}"));
     let n = |v: &Value, k: &str| {
         v.get(k)
