@@ -147,7 +147,7 @@ pub fn bank(scene_id: &str, snapshot: &BankSnapshot, threshold: f64) -> pb::GetB
             CutCostVariant::Paper => "paper",
         }
         .into(),
-        bank_size: snapshot.config.bank_size as u32,
+        bank_capacity: snapshot.config.bank_size as u32,
         threshold,
         entries: snapshot
             .entries
@@ -312,6 +312,25 @@ pub fn scene_from_data(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_gate_is_spelt_as_the_proto_enum_on_every_surface() {
+        for g in [
+            Gate::TooFewVoxels,
+            Gate::TooManyVoxels,
+            Gate::TooFewSuperpoints,
+            Gate::ExtentXyTooSmall,
+            Gate::ExtentXyTooLarge,
+            Gate::ExtentZTooLarge,
+        ] {
+            assert_eq!(g.to_string(), gate(Some(g)).as_str_name());
+            assert_eq!(gate_back(gate(Some(g))), Some(g));
+            assert_eq!(
+                serde_json::to_string(&g).unwrap(),
+                format!("\"{}\"", g.name().to_lowercase())
+            );
+        }
+    }
 
     fn one_point(superpoint: u32) -> pb::SceneData {
         pb::SceneData {

@@ -128,11 +128,11 @@ pub async fn serve(
     health
         .set_serving::<RewardServiceServer<GrpcService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| Error::Internal(format!("reflection: {e}")))?;
+    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(&[
+        pb::FILE_DESCRIPTOR_SET,
+        tonic_health::pb::FILE_DESCRIPTOR_SET,
+    ])
+    .map_err(|e| Error::Internal(format!("reflection: {e}")))?;
     let service = RewardServiceServer::new(GrpcService::new(handler))
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit);
@@ -142,6 +142,7 @@ pub async fn serve(
         .max_concurrent_streams(max_concurrent_streams)
         .add_service(health_service)
         .add_service(InterceptedService::new(reflection, guard.clone()))
+        .add_service(InterceptedService::new(reflection_v1alpha, guard.clone()))
         .add_service(InterceptedService::new(service, guard))
         .serve_with_incoming_shutdown(
             // Small replies must not wait for Nagle's algorithm (40 ms with delayed ACKs).

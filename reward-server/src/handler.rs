@@ -36,6 +36,26 @@ impl Default for Limits {
     }
 }
 
+/// Which scenes a handler keeps loaded.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SceneCache {
+    /// A scene named by Score, GetBank or ResetBank that is not loaded is loaded from the
+    /// dataset on first use (`--no-autoload` turns this off: such a request is `NOT_FOUND`).
+    pub autoload: bool,
+    /// Most scenes loaded at once (0 = no bound). Past it the least recently used scene that
+    /// no request is using is unloaded; its bank is kept and comes back with the scene.
+    pub max_loaded: usize,
+}
+
+impl Default for SceneCache {
+    fn default() -> Self {
+        SceneCache {
+            autoload: true,
+            max_loaded: 256,
+        }
+    }
+}
+
 /// Answers RewardService calls with one scoring core behind one batcher.
 #[derive(Debug)]
 pub struct RewardHandler {
@@ -44,6 +64,27 @@ pub struct RewardHandler {
     batcher: Batcher,
     metrics: Arc<Metrics>,
     limits: Limits,
+    cache: SceneCache,
+    /// Loaded scene ids, least recently used first.
+    recent: std::sync::Mutex<std::collections::VecDeque<String>>,
+    /// Held while a scene is loaded from the dataset, so that two requests for the same new
+    /// scene load it once.
+    loading: tokio::sync::Mutex<()>,
+}
+
+fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The scene id of a request, checked: empty or not a plain file name is `INVALID_ARGUMENT`
+/// (`what` names the request field).
+fn checked_id<'a>(id: &'a str, what: &str) -> Result<&'a str> {
+    if id.is_empty() {
+        return Err(Error::invalid(format!("{what}: scene_id is empty")));
+    }
+    check_scene_name(id)
+        .map_err(|problem| Error::invalid(format!("{what}: scene_id {id:?}: {problem}")))?;
+    Ok(id)
 }
 
 fn method(call: &Option<Call>) -> &'static str {
@@ -67,13 +108,108 @@ impl RewardHandler {
         metrics: Arc<Metrics>,
     ) -> Result<Self> {
         let batcher = Batcher::start(core.clone(), batch, metrics.clone())?;
+        let recent = core.scenes().into_iter().map(|s| s.scene_id).collect();
         Ok(RewardHandler {
             core,
             dataset,
             batcher,
             metrics,
             limits,
+            cache: SceneCache::default(),
+            recent: std::sync::Mutex::new(recent),
+            loading: tokio::sync::Mutex::new(()),
         })
+    }
+
+    /// The handler with `cache` as its scene policy (default: [`SceneCache::default`]).
+    pub fn with_scene_cache(mut self, cache: SceneCache) -> Self {
+        self.cache = cache;
+        self
+    }
+
+    /// Marks `id` as just used.
+    fn touch(&self, id: &str) {
+        let mut recent = lock(&self.recent);
+        recent.retain(|s| s != id);
+        recent.push_back(id.to_string());
+    }
+
+    /// Unloads least recently used scenes read from the dataset, none of `keep`, until at
+    /// most `max_loaded` are loaded. Scenes in use stay, and so do uploaded ones (they could
+    /// not be loaded again).
+    fn evict(&self, keep: &[&str]) {
+        let max = self.cache.max_loaded;
+        if max == 0 {
+            return;
+        }
+        let mut recent = lock(&self.recent);
+        recent.retain(|id| self.core.is_loaded(id));
+        let mut i = 0;
+        while self.core.num_loaded() > max && i < recent.len() {
+            let id = recent[i].clone();
+            let reloadable = self
+                .core
+                .scene_info(&id)
+                .is_ok_and(|s| s.source == SceneSource::Dataset);
+            if reloadable && !keep.contains(&id.as_str()) && self.core.unload_scene(&id) {
+                tracing::info!(scene = %id, max_loaded = max, "scene unloaded (least recently used); its bank is kept");
+                recent.remove(i);
+            } else {
+                i += 1;
+            }
+        }
+        self.metrics.set_scenes(self.core.num_loaded());
+    }
+
+    /// Makes the scenes a request names usable: each id checked, loaded from the dataset
+    /// when it is not loaded and autoload is on (`NOT_FOUND` when it is off, or the dataset
+    /// has no such scene), marked as used.
+    async fn use_scenes(&self, ids: &[&str]) -> Result<()> {
+        for &id in ids {
+            if !self.core.is_loaded(id) {
+                if !self.cache.autoload || self.dataset.is_none() {
+                    return Err(Error::scene_not_loaded(id));
+                }
+                let _loading = self.loading.lock().await;
+                if !self.core.is_loaded(id) {
+                    self.load_from_dataset(id.to_string()).await?;
+                }
+            }
+            self.touch(id);
+        }
+        self.evict(ids);
+        Ok(())
+    }
+
+    /// Loads `id` from the dataset (off the async threads).
+    async fn load_from_dataset(&self, id: String) -> Result<crate::scoring::SceneInfo> {
+        let core = self.core.clone();
+        let dataset = self.dataset.clone();
+        let info = tokio::task::spawn_blocking(move || -> Result<_> {
+            let ds = dataset.as_ref().ok_or_else(|| {
+                Error::FailedPrecondition(format!(
+                    "scene {id:?}: this reward server has no dataset (--dataset); upload the scene inline"
+                ))
+            })?;
+            if !ds.scene_names().contains(&id) {
+                return Err(Error::NotFound(format!(
+                    "scene {id:?} is not in the dataset at {}",
+                    ds.root().display()
+                )));
+            }
+            core.load_scene_from(&id, ds.load_scene(&id)?, SceneSource::Dataset)
+        })
+        .await
+        .map_err(|e| Error::Internal(format!("scene loader failed: {e}")))??;
+        self.loaded(&info);
+        Ok(info)
+    }
+
+    /// Metrics and log of a scene just loaded.
+    fn loaded(&self, info: &crate::scoring::SceneInfo) {
+        self.metrics.set_scenes(self.core.num_loaded());
+        self.metrics.set_bank_len(&info.scene_id, info.bank_len);
+        tracing::info!(scene = %info.scene_id, points = info.num_points, superpoints = info.num_superpoints, "scene loaded");
     }
 
     /// The scoring core.
@@ -144,56 +280,40 @@ impl RewardHandler {
             None => Err(Error::invalid("empty request: no call set")),
             Some(Call::LoadScene(r)) => Ok(Reply::LoadScene(self.load_scene(r).await?)),
             Some(Call::Score(r)) => Ok(Reply::Score(self.score(r, transport).await?)),
-            Some(Call::GetBank(r)) => Ok(Reply::GetBank(self.get_bank(&r)?)),
-            Some(Call::ResetBank(r)) => Ok(Reply::ResetBank(self.reset_bank(&r)?)),
+            Some(Call::GetBank(r)) => Ok(Reply::GetBank(self.get_bank(&r).await?)),
+            Some(Call::ResetBank(r)) => Ok(Reply::ResetBank(self.reset_bank(&r).await?)),
             Some(Call::ListScenes(_)) => Ok(Reply::ListScenes(self.list_scenes())),
         }
     }
 
     async fn load_scene(&self, r: pb::LoadSceneRequest) -> Result<pb::LoadSceneResponse> {
-        let id = r.scene_id.clone();
         // Ids name files of the dataset: refuse anything that is not one plain file name
         // before it is looked up, whatever the dataset's own checks.
-        check_scene_name(&id)
-            .map_err(|problem| Error::invalid(format!("LoadScene: scene_id {id:?}: {problem}")))?;
-        if !r.replace && self.core.is_loaded(&id) {
-            return Ok(pb::LoadSceneResponse {
-                scene: Some(convert::scene_info(&self.core.scene_info(&id)?)),
-            });
-        }
-        let core = self.core.clone();
-        let dataset = self.dataset.clone();
-        let info = tokio::task::spawn_blocking(move || -> Result<_> {
-            let (scene, source) = match &r.inline {
-                Some(data) => {
-                    let dim = dataset
-                        .as_ref()
-                        .map(|d| d.manifest().feature_dim)
-                        .filter(|&d| d > 0);
-                    (convert::scene_from_data(&id, data, dim)?, SceneSource::Inline)
-                }
-                None => {
-                    let ds = dataset.as_ref().ok_or_else(|| {
-                        Error::FailedPrecondition(format!(
-                            "scene {id:?}: this reward server has no dataset (--dataset); upload the scene inline"
-                        ))
-                    })?;
-                    if !ds.scene_names().contains(&id) {
-                        return Err(Error::NotFound(format!(
-                            "scene {id:?} is not in the dataset at {}",
-                            ds.root().display()
-                        )));
-                    }
-                    (ds.load_scene(&id)?, SceneSource::Dataset)
-                }
-            };
-            core.load_scene_from(&id, scene, source)
-        })
-        .await
-        .map_err(|e| Error::Internal(format!("scene loader failed: {e}")))??;
-        self.metrics.set_scenes(self.core.scenes().len());
-        self.metrics.set_bank_len(&info.scene_id, info.bank_len);
-        tracing::info!(scene = %info.scene_id, points = info.num_points, superpoints = info.num_superpoints, "scene loaded");
+        let id = checked_id(&r.scene_id, "LoadScene")?.to_string();
+        let info = if !r.replace && self.core.is_loaded(&id) {
+            self.core.scene_info(&id)?
+        } else if let Some(data) = r.inline {
+            let core = self.core.clone();
+            let dim = self
+                .dataset
+                .as_ref()
+                .map(|d| d.manifest().feature_dim)
+                .filter(|&d| d > 0);
+            let scene_id = id.clone();
+            let info = tokio::task::spawn_blocking(move || -> Result<_> {
+                let scene = convert::scene_from_data(&scene_id, &data, dim)?;
+                core.load_scene_from(&scene_id, scene, SceneSource::Inline)
+            })
+            .await
+            .map_err(|e| Error::Internal(format!("scene loader failed: {e}")))??;
+            self.loaded(&info);
+            info
+        } else {
+            let _loading = self.loading.lock().await;
+            self.load_from_dataset(id.clone()).await?
+        };
+        self.touch(&id);
+        self.evict(&[&id]);
         Ok(pb::LoadSceneResponse {
             scene: Some(convert::scene_info(&info)),
         })
@@ -207,6 +327,14 @@ impl RewardHandler {
                 self.limits.max_candidates_per_request
             )));
         }
+        let mut ids: Vec<&str> = Vec::new();
+        for (i, c) in r.candidates.iter().enumerate() {
+            let id = checked_id(&c.scene_id, &format!("candidate {i}"))?;
+            if !ids.contains(&id) {
+                ids.push(id);
+            }
+        }
+        self.use_scenes(&ids).await?;
         let candidates = convert::candidates(&r);
         self.core.check(&candidates)?;
         let n = candidates.len();
@@ -226,14 +354,20 @@ impl RewardHandler {
         Ok(pb::ScoreResponse { results: out })
     }
 
-    fn get_bank(&self, r: &pb::GetBankRequest) -> Result<pb::GetBankResponse> {
+    async fn get_bank(&self, r: &pb::GetBankRequest) -> Result<pb::GetBankResponse> {
+        self.use_scenes(&[checked_id(&r.scene_id, "GetBank")?])
+            .await?;
         let snapshot = self.core.bank(&r.scene_id)?;
         let threshold = self.core.bank_threshold(&r.scene_id)?;
         Ok(convert::bank(&r.scene_id, &snapshot, threshold))
     }
 
-    fn reset_bank(&self, r: &pb::ResetBankRequest) -> Result<pb::ResetBankResponse> {
+    async fn reset_bank(&self, r: &pb::ResetBankRequest) -> Result<pb::ResetBankResponse> {
+        // An empty id means every scene (documented in the proto).
         let id = (!r.scene_id.is_empty()).then_some(r.scene_id.as_str());
+        if let Some(id) = id {
+            self.use_scenes(&[checked_id(id, "ResetBank")?]).await?;
+        }
         let reset = self.core.reset_bank(id)?;
         for info in self.core.scenes() {
             self.metrics.set_bank_len(&info.scene_id, info.bank_len);

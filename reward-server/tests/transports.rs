@@ -282,6 +282,55 @@ async fn health_and_reflection_answer_for_grpcurl() {
         names.contains(&"grpc.health.v1.Health".to_string()),
         "{names:?}"
     );
+    // The same over v1alpha, which grpcio-reflection's descriptor database and older grpcurl
+    // builds speak: the services are listed and RewardService resolves to its file.
+    {
+        use tonic_reflection::pb::v1alpha::ServerReflectionRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient;
+        use tonic_reflection::pb::v1alpha::server_reflection_request::MessageRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_response::MessageResponse;
+        let requests = vec![
+            ServerReflectionRequest {
+                host: String::new(),
+                message_request: Some(MessageRequest::ListServices(String::new())),
+            },
+            ServerReflectionRequest {
+                host: String::new(),
+                message_request: Some(MessageRequest::FileContainingSymbol(
+                    "foundobj.v1.RewardService".into(),
+                )),
+            },
+        ];
+        let channel = tonic::transport::Endpoint::from_shared(t.grpc.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let mut stream = ServerReflectionClient::new(channel)
+            .server_reflection_info(tokio_stream::iter(requests))
+            .await
+            .unwrap()
+            .into_inner();
+        let reply = stream.message().await.unwrap().unwrap();
+        let Some(MessageResponse::ListServicesResponse(list)) = reply.message_response else {
+            panic!("unexpected v1alpha reflection answer {reply:?}");
+        };
+        let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+        assert!(
+            names.contains(&"foundobj.v1.RewardService".to_string()),
+            "{names:?}"
+        );
+        let reply = stream.message().await.unwrap().unwrap();
+        let Some(MessageResponse::FileDescriptorResponse(files)) = reply.message_response else {
+            panic!("RewardService does not resolve over v1alpha: {reply:?}");
+        };
+        use prost::Message;
+        let described = files.file_descriptor_proto.iter().any(|bytes| {
+            prost_types::FileDescriptorProto::decode(bytes.as_slice())
+                .is_ok_and(|f| f.service.iter().any(|s| s.name() == "RewardService"))
+        });
+        assert!(described, "no file describes RewardService");
+    }
     // Without a dataset, LoadScene by id is a precondition failure that says what to do.
     let mut c = common::server::connect(&t.grpc).await;
     let e = c.load_scene(load("a")).await.unwrap_err();

@@ -22,6 +22,7 @@ pub mod client;
 pub mod error;
 pub mod guard;
 pub mod rate;
+pub mod reflection;
 pub mod server;
 #[cfg(feature = "test-support")]
 pub mod testing;

@@ -10,7 +10,7 @@ use clap::{Parser, ValueEnum};
 use foundobj_core::cutcost::CutCostConfig;
 use foundobj_core::dataset::Dataset;
 use reward_server::batching::BatchConfig;
-use reward_server::handler::{Limits, RewardHandler};
+use reward_server::handler::{Limits, RewardHandler, SceneCache};
 use reward_server::metrics::Metrics;
 use reward_server::scoring::{RewardRule, ScoringConfig, ScoringCore};
 use reward_server::server::{Listen, RunningServer, ServerOptions};
@@ -53,6 +53,14 @@ struct Args {
     /// Scenes to load at start (ids of --dataset; `all` loads every scene).
     #[arg(long, value_delimiter = ',')]
     preload: Vec<String>,
+    /// Most scenes loaded at once (0 = no bound): past it the least recently used scene of
+    /// the dataset is unloaded, its bank kept for when it comes back.
+    #[arg(long, default_value_t = 256)]
+    max_loaded_scenes: usize,
+    /// Do not load a scene of --dataset named by Score, GetBank or ResetBank on first use:
+    /// such a request is NOT_FOUND until LoadScene (or --preload) loads the scene.
+    #[arg(long)]
+    no_autoload: bool,
     /// Bank snapshot file: restored on start, written periodically and on shutdown.
     #[arg(long)]
     snapshot: Option<PathBuf>,
@@ -251,20 +259,26 @@ async fn main() -> anyhow::Result<()> {
     }
     let metrics = Arc::new(Metrics::new()?);
     metrics.set_scenes(core.scenes().len());
-    let handler = Arc::new(RewardHandler::new(
-        core,
-        dataset,
-        BatchConfig {
-            max_batch: args.max_batch,
-            max_wait_us: args.max_wait_us,
-            queue_depth: args.queue_depth,
-        },
-        Limits {
-            max_message_bytes: args.max_message_bytes,
-            max_candidates_per_request: args.max_candidates,
-        },
-        metrics,
-    )?);
+    let handler = Arc::new(
+        RewardHandler::new(
+            core,
+            dataset,
+            BatchConfig {
+                max_batch: args.max_batch,
+                max_wait_us: args.max_wait_us,
+                queue_depth: args.queue_depth,
+            },
+            Limits {
+                max_message_bytes: args.max_message_bytes,
+                max_candidates_per_request: args.max_candidates,
+            },
+            metrics,
+        )?
+        .with_scene_cache(SceneCache {
+            autoload: !args.no_autoload,
+            max_loaded: args.max_loaded_scenes,
+        }),
+    );
     let server = RunningServer::start(
         handler,
         ServerOptions {

@@ -130,7 +130,7 @@ fn print_text(c: &Candidate, r: &ScoreResult) {
         el.extent_xy,
         el.extent_z,
         el.failed_gate
-            .map(|g| format!("  failed gate: {g:?}"))
+            .map(|g| format!("  failed gate: {g}"))
             .unwrap_or_default()
     );
     match &e.geometric {
@@ -150,7 +150,7 @@ fn print_text(c: &Candidate, r: &ScoreResult) {
     }
     match &e.semantic {
         Some(s) => println!(
-            "semantic: {}  cost {:.4}  threshold {:.4}  bank rank {}  bank size {}{}",
+            "semantic: {}  cost {:.4}  threshold {:.4}  bank rank {}  bank entries {}{}",
             if s.pass { "pass" } else { "fail" },
             s.cost,
             s.threshold,

@@ -143,11 +143,11 @@ pub async fn serve_grpc(
     health
         .set_serving::<LearnerServiceServer<GrpcLearner>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| format!("reflection: {e}"))?;
+    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(&[
+        pb::FILE_DESCRIPTOR_SET,
+        tonic_health::pb::FILE_DESCRIPTOR_SET,
+    ])
+    .map_err(|e| format!("reflection: {e}"))?;
     let limit = options.max_message_bytes;
     let service = LearnerServiceServer::new(GrpcLearner(state))
         .max_decoding_message_size(limit)
@@ -159,6 +159,7 @@ pub async fn serve_grpc(
         .map_err(|e| e.to_string())?
         .add_service(health_service)
         .add_service(InterceptedService::new(reflection, guard.clone()))
+        .add_service(InterceptedService::new(reflection_v1alpha, guard.clone()))
         .add_service(InterceptedService::new(service, guard))
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),

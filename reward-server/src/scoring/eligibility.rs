@@ -5,22 +5,50 @@ use serde::{Deserialize, Serialize};
 use super::config::EligibilityConfig;
 use super::scene_state::LoadedScene;
 
-/// A gate of REFERENCE §3.1, in the order they are checked.
+/// A gate of REFERENCE §3.1, in the order they are checked. One spelling per gate on every
+/// surface: the proto enum's name (`GATE_TOO_FEW_VOXELS`) in text and over gRPC, the same
+/// lower-cased in JSON (`gate_too_few_voxels`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
 pub enum Gate {
     /// Not more than `min_voxels_exclusive` voxels.
+    #[serde(rename = "gate_too_few_voxels")]
     TooFewVoxels,
     /// Not fewer than `max_voxels_exclusive` voxels.
+    #[serde(rename = "gate_too_many_voxels")]
     TooManyVoxels,
     /// Fewer than `min_superpoints` possible superpoints.
+    #[serde(rename = "gate_too_few_superpoints")]
     TooFewSuperpoints,
     /// max(bbox x, bbox y) not above `min_extent_xy_exclusive`.
+    #[serde(rename = "gate_extent_xy_too_small")]
     ExtentXyTooSmall,
     /// max(bbox x, bbox y) not below `max_extent_xy_exclusive`.
+    #[serde(rename = "gate_extent_xy_too_large")]
     ExtentXyTooLarge,
     /// bbox z not below `max_extent_z_exclusive`.
+    #[serde(rename = "gate_extent_z_too_large")]
     ExtentZTooLarge,
+}
+
+impl Gate {
+    /// The proto enum's name of the gate (`GATE_TOO_FEW_VOXELS`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Gate::TooFewVoxels => "GATE_TOO_FEW_VOXELS",
+            Gate::TooManyVoxels => "GATE_TOO_MANY_VOXELS",
+            Gate::TooFewSuperpoints => "GATE_TOO_FEW_SUPERPOINTS",
+            Gate::ExtentXyTooSmall => "GATE_EXTENT_XY_TOO_SMALL",
+            Gate::ExtentXyTooLarge => "GATE_EXTENT_XY_TOO_LARGE",
+            Gate::ExtentZTooLarge => "GATE_EXTENT_Z_TOO_LARGE",
+        }
+    }
+}
+
+impl std::fmt::Display for Gate {
+    /// [`Gate::name`].
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// The measured candidate and the gates' verdict.

@@ -215,6 +215,33 @@ impl ScoringCore {
         self.scenes_read().contains_key(id)
     }
 
+    /// How many scenes are loaded.
+    pub fn num_loaded(&self) -> usize {
+        self.scenes_read().len()
+    }
+
+    /// Unloads `id` unless a request is using it now, keeping its bank as a pending snapshot
+    /// that is restored when the scene is loaded again (and that [`ScoringCore::snapshot_banks`]
+    /// still includes). Returns whether the scene was unloaded.
+    pub fn unload_scene(&self, id: &str) -> bool {
+        let mut scenes = self.scenes.write().unwrap_or_else(|e| e.into_inner());
+        // Requests clone the scene's Arc under the read lock: with the write lock held, a
+        // count of one means nobody is scoring against it.
+        if scenes.get(id).is_none_or(|s| Arc::strong_count(s) > 1) {
+            return false;
+        }
+        let scene = scenes.remove(id).expect("checked above");
+        let snapshot = {
+            let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
+            scene.bank.snapshot()
+        };
+        self.pending_banks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id.to_string(), snapshot);
+        true
+    }
+
     /// Summaries of every loaded scene, by id.
     pub fn scenes(&self) -> Vec<SceneInfo> {
         let mut v: Vec<SceneInfo> = self.scenes_read().values().map(|s| s.info()).collect();

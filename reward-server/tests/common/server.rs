@@ -43,16 +43,20 @@ pub async fn start_core(
     batch: BatchConfig,
     snapshot: Option<&Path>,
 ) -> TestServer {
-    let handler = Arc::new(
-        RewardHandler::new(
-            Arc::new(core),
-            dataset,
-            batch,
-            limits,
-            Arc::new(Metrics::new().unwrap()),
-        )
-        .unwrap(),
-    );
+    let handler = RewardHandler::new(
+        Arc::new(core),
+        dataset,
+        batch,
+        limits,
+        Arc::new(Metrics::new().unwrap()),
+    )
+    .unwrap();
+    serve(tag, handler, snapshot).await
+}
+
+/// Serves `handler` over gRPC on 127.0.0.1:0 and shared memory.
+pub async fn serve(tag: &str, handler: RewardHandler, snapshot: Option<&Path>) -> TestServer {
+    let handler = Arc::new(handler);
     let name = shm_name(tag);
     let server = RunningServer::start(
         handler,
