@@ -7,9 +7,11 @@ DEMO_ITERATIONS ?= 20
 
 .PHONY: setup build demo test lint bench fmt
 
-## Install the pinned libtorch into the cache (once; then a no-op).
+## Install the pinned libtorch, and the gRPC client of the README tests, into the cache (once;
+## then a no-op).
 setup:
 	@scripts/setup.sh
+	@scripts/setup-grpc-client.sh
 
 ## Release build of every binary.
 build: setup

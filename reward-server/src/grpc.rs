@@ -128,10 +128,13 @@ pub async fn serve(
     health
         .set_serving::<RewardServiceServer<GrpcService>>()
         .await;
-    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(&[
-        pb::FILE_DESCRIPTOR_SET,
-        tonic_health::pb::FILE_DESCRIPTOR_SET,
-    ])
+    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(
+        &[
+            pb::FILE_DESCRIPTOR_SET,
+            tonic_health::pb::FILE_DESCRIPTOR_SET,
+        ],
+        &["foundobj.v1.RewardService", "grpc.health.v1.Health"],
+    )
     .map_err(|e| Error::Internal(format!("reflection: {e}")))?;
     let service = RewardServiceServer::new(GrpcService::new(handler))
         .max_decoding_message_size(limit)

@@ -84,10 +84,12 @@ async fn scenes_are_routed_to_one_server_each() {
     assert_eq!(results.len(), candidates.len());
     let other = if owner == a.grpc { &b.grpc } else { &a.grpc };
     let mut other = common::server::connect(other).await;
+    // The other server loads a from its dataset when asked (autoload), with an empty bank.
     assert!(
-        other.get_bank("a").await.is_err(),
-        "the other server has no bank for a"
+        other.get_bank("a").await.unwrap().entries.is_empty(),
+        "the other server's bank for a is empty"
     );
+    assert!(!client.get_bank("a").await.unwrap().entries.is_empty());
 
     // dns://localhost:PORT resolves to the server on 127.0.0.1 (a ::1 address, if localhost
     // has one, is unreachable and left out).

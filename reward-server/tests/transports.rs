@@ -282,6 +282,11 @@ async fn health_and_reflection_answer_for_grpcurl() {
         names.contains(&"grpc.health.v1.Health".to_string()),
         "{names:?}"
     );
+    // Only what this server serves: the package's other service is not listed.
+    assert!(
+        !names.contains(&"foundobj.v1.LearnerService".to_string()),
+        "{names:?}"
+    );
     // The same over v1alpha, which grpcio-reflection's descriptor database and older grpcurl
     // builds speak: the services are listed and RewardService resolves to its file.
     {

@@ -143,10 +143,13 @@ pub async fn serve_grpc(
     health
         .set_serving::<LearnerServiceServer<GrpcLearner>>()
         .await;
-    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(&[
-        pb::FILE_DESCRIPTOR_SET,
-        tonic_health::pb::FILE_DESCRIPTOR_SET,
-    ])
+    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(
+        &[
+            pb::FILE_DESCRIPTOR_SET,
+            tonic_health::pb::FILE_DESCRIPTOR_SET,
+        ],
+        &["foundobj.v1.LearnerService", "grpc.health.v1.Health"],
+    )
     .map_err(|e| format!("reflection: {e}"))?;
     let limit = options.max_message_bytes;
     let service = LearnerServiceServer::new(GrpcLearner(state))
