@@ -12,7 +12,7 @@ use nix::unistd::Pid;
 use serde_json::Value;
 
 mod common;
-use common::{json, s, tiny_dataset};
+use common::{json, s, tiny_dataset, train};
 
 /// `foundobj synth scenes` without semantic features (a scan without images).
 fn featureless_dataset(dir: &Path) -> std::path::PathBuf {
@@ -136,21 +136,8 @@ fn a_featureless_dataset_trains_with_the_geometric_rule_when_none_was_asked_for(
     let tmp = tempfile::tempdir().unwrap();
     let ds = featureless_dataset(tmp.path());
     let run = tmp.path().join("run");
-    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--single-process",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-        ])
-        .args([
-            "--config",
-            s(&quick_config(tmp.path())),
-            "--iterations",
-            "1",
-        ])
+    let out = train(&ds, &run, &quick_config(tmp.path()))
+        .args(["--single-process", "--iterations", "1"])
         .output()
         .unwrap();
     let err = stderr(&out);
@@ -174,22 +161,8 @@ fn a_task_every_actor_fails_for_good_ends_the_supervised_run_with_its_reason() {
     let ds = tiny_dataset(tmp.path(), 2, 3);
     let run = tmp.path().join("run");
     let start = Instant::now();
-    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-            "--actors",
-            "2",
-        ])
-        .args([
-            "--config",
-            s(&quick_config(tmp.path())),
-            "--iterations",
-            "3",
-        ])
+    let out = train(&ds, &run, &quick_config(tmp.path()))
+        .args(["--actors", "2", "--iterations", "3"])
         .env("FAILPOINTS", "actor-roll-out=return(the scene is unusable)")
         .output()
         .unwrap();
@@ -328,22 +301,8 @@ fn a_process_that_crashes_at_every_start_ends_the_run_after_its_restart_budget()
     let ds = tiny_dataset(tmp.path(), 2, 6);
     let run = tmp.path().join("run");
     let start = Instant::now();
-    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-            "--actors",
-            "1",
-        ])
-        .args([
-            "--config",
-            s(&quick_config(tmp.path())),
-            "--iterations",
-            "2",
-        ])
+    let out = train(&ds, &run, &quick_config(tmp.path()))
+        .args(["--actors", "1", "--iterations", "2"])
         .args(["--max-restarts", "2", "--restart-window-min", "5"])
         .env("FAILPOINTS", "actor-start=panic(crashing at start)")
         .output()
@@ -373,17 +332,8 @@ fn a_process_that_crashes_at_every_start_ends_the_run_after_its_restart_budget()
 fn busy_run(dir: &Path) -> (Child, std::path::PathBuf, Vec<i32>) {
     let ds = tiny_dataset(dir, 2, 7);
     let run = dir.join("run");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-            "--actors",
-            "2",
-        ])
-        .args(["--config", s(&quick_config(dir)), "--iterations", "1000"])
+    let mut child = train(&ds, &run, &quick_config(dir))
+        .args(["--actors", "2", "--iterations", "1000"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

@@ -14,7 +14,7 @@ use nix::unistd::Pid;
 use serde_json::Value;
 
 mod common;
-use common::{json, s, tiny_dataset};
+use common::{json, s, tiny_dataset, train};
 
 fn signal(pid: u64, sig: Signal) {
     let _ = kill(Pid::from_raw(pid as i32), sig);
@@ -33,16 +33,7 @@ fn the_run_survives_killed_and_stopped_processes() {
     .unwrap();
     let run = tmp.path().join("run");
     let iterations = 9u64;
-    let child = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-            "--config",
-            s(&cfg),
-        ])
+    let child = train(&ds, &run, &cfg)
         .args(["--iterations", &iterations.to_string(), "--actors", "2"])
         .args(["--task-deadline-s", "3"])
         .stdout(Stdio::piped())

@@ -12,7 +12,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
 mod common;
-use common::{json, s, tiny_dataset};
+use common::{json, tiny_dataset, train};
 
 fn iox2_entries() -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
@@ -79,16 +79,7 @@ fn a_killed_server_leaves_nothing_after_the_next_start() {
     )
     .unwrap();
     let run = tmp.path().join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args([
-            "train",
-            "--dataset",
-            s(&ds),
-            "--out",
-            s(&run),
-            "--config",
-            s(&cfg),
-        ])
+    let child = train(&ds, &run, &cfg)
         .args(["--iterations", "5", "--actors", "2"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

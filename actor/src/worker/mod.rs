@@ -219,6 +219,21 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         scenes: HashMap::new(),
     };
     let mut summary = WorkerSummary::default();
+    // A task that rolling out again cannot fix goes back to the learner with its reason; any
+    // other error ends the actor (the supervisor restarts it).
+    let fail_task = |task: &pb::RolloutTask, e: ActorError| -> Result<()> {
+        let failure = permanent_failure(&e).ok_or(e)?;
+        report_failure(
+            &runtime,
+            give_up,
+            &link,
+            reconnect,
+            task,
+            options,
+            incarnation,
+            failure,
+        )
+    };
     while !stop.load(Ordering::Acquire) {
         let request = pb::NextTaskRequest {
             actor_id: options.id.clone(),
@@ -264,17 +279,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
                 Err(e) => return Err(e),
             };
             if let Err(e) = added {
-                let failure = permanent_failure(&e).ok_or(e)?;
-                report_failure(
-                    &runtime,
-                    give_up,
-                    &link,
-                    reconnect,
-                    &task,
-                    options,
-                    incarnation,
-                    failure,
-                )?;
+                fail_task(&task, e)?;
                 continue;
             }
         }
@@ -296,17 +301,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         let sampled = match rolled {
             Ok(s) => s,
             Err(e) => {
-                let failure = permanent_failure(&e).ok_or(e)?;
-                report_failure(
-                    &runtime,
-                    give_up,
-                    &link,
-                    reconnect,
-                    &task,
-                    options,
-                    incarnation,
-                    failure,
-                )?;
+                fail_task(&task, e)?;
                 continue;
             }
         };
@@ -321,16 +316,13 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             seconds: started.elapsed().as_secs_f64(),
             failure: None,
         };
-        let ack = retry_recovering(
+        let ack = submit(
             &runtime,
             give_up,
-            "submitting trajectories",
-            || {
-                let mut link = link.borrow().clone();
-                let batch = batch.clone();
-                async move { link.submit(batch).await }
-            },
+            &link,
             reconnect,
+            &batch,
+            "submitting trajectories",
         )?;
         if ack.accepted {
             summary.tasks += 1;
@@ -383,19 +375,38 @@ fn report_failure(
         failure: Some(failure),
         ..Default::default()
     };
-    let ack = retry_recovering(
+    let ack = submit(
         runtime,
         give_up,
+        link,
+        reconnect,
+        &batch,
         "reporting a failed task",
+    )?;
+    tracing::warn!(task = task.task_id, reason = %ack.reason, "the learner took the report");
+    Ok(())
+}
+
+/// Submits `batch` to the learner, retrying (and reconnecting) while it is unavailable.
+fn submit(
+    runtime: &tokio::runtime::Runtime,
+    give_up: Duration,
+    link: &std::cell::RefCell<LearnerLink>,
+    reconnect: impl FnMut(),
+    batch: &pb::TrajectoryBatch,
+    what: &str,
+) -> Result<pb::SubmitAck> {
+    retry_recovering(
+        runtime,
+        give_up,
+        what,
         || {
             let mut link = link.borrow().clone();
             let batch = batch.clone();
             async move { link.submit(batch).await }
         },
         reconnect,
-    )?;
-    tracing::warn!(task = task.task_id, reason = %ack.reason, "the learner took the report");
-    Ok(())
+    )
 }
 
 /// The actor's caches: policy versions and scenes.

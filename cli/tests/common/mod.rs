@@ -55,6 +55,21 @@ pub fn tiny_dataset(dir: &Path, scenes: usize, seed: u64) -> PathBuf {
     out
 }
 
+/// `foundobj train --dataset DS --out RUN --config CFG`, for a test to add flags to.
+pub fn train(ds: &Path, run: &Path, cfg: &Path) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_foundobj"));
+    command.args([
+        "train",
+        "--dataset",
+        s(ds),
+        "--out",
+        s(run),
+        "--config",
+        s(cfg),
+    ]);
+    command
+}
+
 /// A JSON file, if it exists and parses.
 pub fn json(path: &Path) -> Option<Value> {
     serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
