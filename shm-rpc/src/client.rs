@@ -12,6 +12,9 @@ use iceoryx2::prelude::*;
 use crate::error::{Result, ShmError};
 use crate::ports::{Endpoints, RequestHeader, Svc, iox, node};
 
+/// How often a waiting call looks for a dead server (see [`ShmClient::call`]).
+pub const DEAD_SERVER_CHECK: Duration = Duration::from_secs(1);
+
 /// The client's initial payload slice, bytes (grows by powers of two).
 const INITIAL_SLICE_LEN: usize = 64 << 10;
 
@@ -24,7 +27,7 @@ pub struct ShmClient {
     token: u64,
     service: String,
     // Ports above refer to the node; it is dropped last.
-    _node: Node<Svc>,
+    node: Node<Svc>,
 }
 
 impl std::fmt::Debug for ShmClient {
@@ -87,11 +90,13 @@ impl ShmClient {
             responses,
             token,
             service: service.to_string(),
-            _node: node,
+            node,
         })
     }
 
-    /// Sends `request`, waits up to `timeout` for the answer, returns the reply bytes.
+    /// Sends `request`, waits up to `timeout` for the answer, returns the reply bytes. While
+    /// it waits, the resources of dead nodes are cleaned up every [`DEAD_SERVER_CHECK`], so a
+    /// server that was killed is noticed within about that long rather than at the timeout.
     /// [`ShmError::Timeout`] if none came in time (a late answer is dropped, not returned
     /// by a later call), [`ShmError::Unavailable`] if the server went away.
     pub fn call(&self, request: &[u8], timeout: Duration) -> Result<Vec<u8>> {
@@ -108,6 +113,7 @@ impl ShmClient {
             .map_err(iox("send request"))?;
         self.wake_server.notify().map_err(iox("wake server"))?;
         let deadline = Instant::now() + timeout;
+        let mut next_check = Instant::now() + DEAD_SERVER_CHECK;
         loop {
             // Looked at before receiving: the server closes the request right after
             // answering, so a closed request's answer is already there to receive.
@@ -121,12 +127,20 @@ impl ShmClient {
                     self.service
                 )));
             }
-            let left = deadline.saturating_duration_since(Instant::now());
+            let now = Instant::now();
+            let left = deadline.saturating_duration_since(now);
             if left.is_zero() {
                 return Err(ShmError::Timeout(timeout));
             }
+            // A server killed with SIGKILL never closes the request: its node is only known to
+            // be dead once someone removes its stale resources, which disconnects the request.
+            if now >= next_check {
+                let _ = self.node.try_cleanup_dead_nodes();
+                next_check = now + DEAD_SERVER_CHECK;
+                continue;
+            }
             self.responses
-                .timed_wait(|_| {}, left)
+                .timed_wait(|_| {}, left.min(next_check - now))
                 .map_err(iox("wait for response"))?;
         }
     }
