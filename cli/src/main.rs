@@ -8,6 +8,9 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(version, about, long_about = None)]
 struct Cli {
+    /// Log format of this process (and of the processes `train` starts).
+    #[arg(long, global = true, value_enum, default_value_t = foundobj::process::LogFormat::Text)]
+    log_format: foundobj::process::LogFormat,
     #[command(subcommand)]
     command: Command,
 }
@@ -53,9 +56,10 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    foundobj::process::init_tracing();
+    let cli = Cli::parse();
+    foundobj::process::init_tracing(cli.log_format);
     let _failpoints = foundobj::process::failpoints();
-    match Cli::parse().command {
+    match cli.command {
         Command::Synth(command) => commands::synth::run(command),
         Command::Prepare(args) => commands::prepare::run(*args),
         Command::Inspect(args) => commands::inspect::run(args),

@@ -1,18 +1,52 @@
-//! What the process binaries (`foundobj`, `learner`, `actor`) share: logging to stderr and a stop flag
+//! What the process binaries (`foundobj`, `reward-server`, `learner`, `actor`) share: logging to stderr (`--log-format`) and a stop flag
 //! raised by SIGINT or SIGTERM (a second signal exits at once, after an optional last word).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
-pub fn init_tracing() {
-    tracing_subscriber::fmt()
+/// How a process logs (`--log-format`, DESIGN §7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines (coloured only on a terminal).
+    #[default]
+    Text,
+    /// One JSON object per event.
+    Json,
+}
+
+impl LogFormat {
+    /// The flag's value (`text`, `json`), to pass the format on to child processes.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LogFormat::Text => "text",
+            LogFormat::Json => "json",
+        }
+    }
+}
+
+/// The format [`init_tracing`] set up (text before it runs).
+static FORMAT: std::sync::OnceLock<LogFormat> = std::sync::OnceLock::new();
+
+/// The format this process logs in.
+pub fn log_format() -> LogFormat {
+    FORMAT.get().copied().unwrap_or_default()
+}
+
+/// Logs to stderr in `format`, filtered by `RUST_LOG` (default `info`). Text is coloured only
+/// when stderr is a terminal, so that log files (a supervised run's `logs/`) hold plain text.
+pub fn init_tracing(format: LogFormat) {
+    use std::io::IsTerminal;
+    let _ = FORMAT.set(format);
+    let builder = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
-        .with_writer(std::io::stderr)
-        .init();
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.with_ansi(std::io::stderr().is_terminal()).init(),
+        LogFormat::Json => builder.json().init(),
+    }
 }
 
 /// Arms the fail points named by the `FAILPOINTS` environment variable (none when it is

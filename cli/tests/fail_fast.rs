@@ -155,23 +155,43 @@ fn a_featureless_dataset_trains_with_the_geometric_rule_when_none_was_asked_for(
     assert_eq!(metrics.lines().count(), 2, "one iteration: {metrics}");
 }
 
+/// Every task refused for good — by the reward server (its INVALID_ARGUMENT travels over
+/// shared memory to the actor), or by the actor itself (a task it cannot use) — ends the
+/// supervised run with the refusal's own words, and nothing is restarted or left running.
 #[test]
 fn a_task_every_actor_fails_for_good_ends_the_supervised_run_with_its_reason() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let run = tmp.path().join("run");
+    for (failpoint, reason) in [
+        (
+            "reward-score=return(the scene is refused)",
+            "INVALID_ARGUMENT: scene scene000",
+        ),
+        (
+            "actor-roll-out=return(the scene is unusable)",
+            "INVALID_TASK: the scene is unusable",
+        ),
+    ] {
+        let run = tmp.path().join(failpoint.split('=').next().unwrap());
+        supervised_run_fails(&ds, &run, &quick_config(tmp.path()), failpoint, reason);
+    }
+}
+
+fn supervised_run_fails(ds: &Path, run: &Path, cfg: &Path, failpoint: &str, reason: &str) {
     let start = Instant::now();
-    let out = train(&ds, &run, &quick_config(tmp.path()))
+    let out = train(ds, run, cfg)
         .args(["--actors", "2", "--iterations", "3"])
-        .env("FAILPOINTS", "actor-roll-out=return(the scene is unusable)")
+        .env("FAILPOINTS", failpoint)
         .output()
         .unwrap();
     let err = stderr(&out);
+    let why = failpoint.split(['(', ')']).nth(1).unwrap();
     assert!(!out.status.success(), "{err}");
     assert!(
         err.contains("the run failed and retrying cannot fix it")
             && err.contains("failed 2 times")
-            && err.contains("INVALID_TASK: the scene is unusable"),
+            && err.contains(reason)
+            && err.contains(why),
         "{err}"
     );
     assert!(
@@ -181,19 +201,10 @@ fn a_task_every_actor_fails_for_good_ends_the_supervised_run_with_its_reason() {
     );
     let status = json(&run.join("status.json")).unwrap();
     assert_eq!(status["state"], "failed", "{status}");
-    assert!(
-        status["error"]
-            .as_str()
-            .unwrap()
-            .contains("the scene is unusable"),
-        "{status}"
-    );
+    assert!(status["error"].as_str().unwrap().contains(why), "{status}");
     let summary = json(&run.join("summary.json")).unwrap();
     assert!(
-        summary["error"]
-            .as_str()
-            .unwrap()
-            .contains("the scene is unusable"),
+        summary["error"].as_str().unwrap().contains(why),
         "{summary}"
     );
     assert_eq!(
@@ -201,7 +212,7 @@ fn a_task_every_actor_fails_for_good_ends_the_supervised_run_with_its_reason() {
         "no actor was restarted: {summary}"
     );
     assert_eq!(summary["learner_restarts"], 0, "{summary}");
-    assert_eq!(wait_no_process(s(&run), Duration::from_secs(5)), vec![]);
+    assert_eq!(wait_no_process(s(run), Duration::from_secs(5)), vec![]);
 }
 
 /// A reward server with no dataset cannot load a scene by id (FAILED_PRECONDITION): the actor

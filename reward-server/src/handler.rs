@@ -320,6 +320,10 @@ impl RewardHandler {
     }
 
     async fn score(&self, r: pb::ScoreRequest, transport: &str) -> Result<pb::ScoreResponse> {
+        // For the fail-fast tests: `FAILPOINTS=reward-score=return(WHY)` refuses every Score.
+        fail::fail_point!("reward-score", |why: Option<String>| Err(Error::invalid(
+            why.unwrap_or_else(|| "fail point reward-score".into())
+        )));
         if r.candidates.len() > self.limits.max_candidates_per_request {
             return Err(Error::invalid(format!(
                 "{} candidates exceed the limit of {} per request",

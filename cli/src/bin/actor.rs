@@ -35,16 +35,19 @@ struct Args {
     /// many seconds.
     #[arg(long, default_value_t = 60.0)]
     give_up_after_s: f64,
+    /// Log format.
+    #[arg(long, value_enum, default_value_t = process::LogFormat::Text)]
+    log_format: process::LogFormat,
     #[command(flatten)]
     security: foundobj_security::ClientSecurityArgs,
 }
 
 fn main() -> anyhow::Result<()> {
-    process::init_tracing();
+    let args = Args::parse();
+    process::init_tracing(args.log_format);
     let _failpoints = process::failpoints();
     // For the tests of the supervisor's restart budget: `FAILPOINTS=actor-start=panic`.
     fail::fail_point!("actor-start");
-    let args = Args::parse();
     let stop = process::stop_on_signals()?;
     let security = args.security.load()?;
     let id = args.id.unwrap_or_else(|| {

@@ -58,6 +58,9 @@ struct Args {
     /// Largest gRPC message received or sent, bytes.
     #[arg(long, default_value_t = 256 << 20)]
     max_message_bytes: usize,
+    /// Log format.
+    #[arg(long, value_enum, default_value_t = process::LogFormat::Text)]
+    log_format: process::LogFormat,
     #[command(flatten)]
     security: foundobj_security::ServerSecurityArgs,
 }
@@ -86,9 +89,9 @@ fn read_config(path: &std::path::Path) -> anyhow::Result<(Option<PathBuf>, Train
 }
 
 fn main() -> anyhow::Result<()> {
-    process::init_tracing();
-    let _failpoints = process::failpoints();
     let args = Args::parse();
+    process::init_tracing(args.log_format);
+    let _failpoints = process::failpoints();
     let stop = process::stop_on_signals()?;
     let security = args.security.load()?;
     let run_config = args.run.join("config.toml");

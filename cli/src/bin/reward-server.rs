@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, ValueEnum};
+use foundobj::process::LogFormat;
 use foundobj_core::cutcost::CutCostConfig;
 use foundobj_core::dataset::Dataset;
 use reward_server::batching::BatchConfig;
@@ -106,12 +107,6 @@ enum Variant {
     Paper,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum LogFormat {
-    Text,
-    Json,
-}
-
 fn scoring_config(args: &Args) -> anyhow::Result<ScoringConfig> {
     let mut config: ScoringConfig = match &args.config {
         Some(path) => {
@@ -165,18 +160,6 @@ fn check_features(dataset: &Dataset, rule: RewardRule) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn init_tracing(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    match format {
-        LogFormat::Text => builder.init(),
-        LogFormat::Json => builder.json().init(),
-    }
-}
-
 /// Resolves on the first SIGINT or SIGTERM. The handlers are installed when this is called
 /// (before the server announces itself), so a signal right after start-up is not lost.
 fn terminated() -> anyhow::Result<impl std::future::Future<Output = ()>> {
@@ -194,8 +177,10 @@ fn terminated() -> anyhow::Result<impl std::future::Future<Output = ()>> {
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    // The fail points FAILPOINTS names (none when unset; the fail-fast tests set it).
+    let _failpoints = fail::FailScenario::setup();
     let stop = terminated()?;
-    init_tracing(args.log_format);
+    foundobj::process::init_tracing(args.log_format);
     let security = args.security.load()?;
     let listen = args
         .listen

@@ -346,6 +346,8 @@ fn plan_processes(
 ) -> anyhow::Result<(Proc, Proc, String)> {
     let tag = format!("foundobj-{}", std::process::id());
     let dataset = config.dataset.display().to_string();
+    // The children log as this process does (`foundobj --log-format`).
+    let log_format = foundobj::process::log_format().as_str();
     let reward_toml = out.join("reward.toml");
     std::fs::write(&reward_toml, toml::to_string(&config.reward)?)
         .with_context(|| format!("writing {}", reward_toml.display()))?;
@@ -366,6 +368,8 @@ fn plan_processes(
         config.reward.rule.to_string(),
         "--snapshot".into(),
         out.join("banks.json").display().to_string(),
+        "--log-format".into(),
+        log_format.into(),
     ];
     if config.reward.rule != RewardRule::SemanticOnly
         && let Some(cf) = &args.center_field
@@ -393,6 +397,8 @@ fn plan_processes(
         reward_address.clone(),
         "--task-deadline-s".into(),
         args.task_deadline_s.to_string(),
+        "--log-format".into(),
+        log_format.into(),
     ];
     if args.resume {
         learner_args.push("--resume".into());
@@ -435,6 +441,8 @@ fn start_processes(
                     format!("actor-{i}"),
                     "--threads".into(),
                     threads.clone(),
+                    "--log-format".into(),
+                    foundobj::process::log_format().as_str().into(),
                 ],
                 logs,
             )
