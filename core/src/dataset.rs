@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::ply::write_atomic;
+use crate::atomic::write_atomic;
 use crate::scene::Scene;
 use crate::scene_file;
 use crate::{Error, Result};

@@ -1,6 +1,7 @@
 //! foundobj-core: the scene model and its files, geometry, superpoints, synthetic data,
 //! evaluation and the scoring kernels. Free of libtorch and tokio, so every process reuses it.
 
+pub mod atomic;
 pub mod baseline;
 pub mod colour;
 pub mod csr;

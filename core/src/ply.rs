@@ -26,9 +26,9 @@
 //! ASCII bodies are split on whitespace without allocating per token.
 
 use std::io::{BufRead, BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
+use crate::atomic::write_atomic;
 use crate::{Error, Mesh, Result};
 
 /// Reads a PLY file into a [`Mesh`].
@@ -1345,54 +1345,4 @@ fn write_ply_body(w: &mut dyn Write, mesh: &Mesh, encoding: PlyEncoding) -> std:
         }
     }
     Ok(())
-}
-
-// ---------------------------------------------------------------------------------------------
-// Atomic file writing (shared with the scene and dataset files)
-
-/// Writes `path` atomically: `write` fills a temporary file in the same folder, which is flushed,
-/// synced to disk and renamed over `path`. On failure the temporary file is removed and `path`
-/// is left as it was.
-pub(crate) fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> Result<()> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let Some(file_name) = path.file_name() else {
-        return Err(Error::invalid(format!(
-            "{}: not a file path",
-            path.display()
-        )));
-    };
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}-{}",
-        file_name.to_string_lossy(),
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let result = (|| -> std::io::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = BufWriter::with_capacity(1 << 16, file);
-        write(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        std::fs::rename(&tmp, path)?;
-        // Make the rename itself durable (best effort: not every platform syncs folders).
-        if let Ok(d) = std::fs::File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    match result {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(Error::io(path, e))
-        }
-    }
 }

@@ -24,8 +24,8 @@ use std::path::Path;
 
 use safetensors::{Dtype, SafeTensorError, SafeTensors, View};
 
+use crate::atomic::write_atomic;
 use crate::csr::Csr;
-use crate::ply::write_atomic;
 use crate::scene::{Features, Scene};
 use crate::{Error, Result};
 

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 
 use crate::error::{LearnerError, Result};
-use crate::pseudo::{PseudoMask, write_atomic};
+use crate::pseudo::PseudoMask;
+use foundobj_core::atomic::{replace_atomic, write_atomic_bytes};
 
 /// What `state.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,18 +50,13 @@ impl Checkpoints {
     pub fn save(&self, vars: &VarStore, mut state: CheckpointState) -> Result<()> {
         let name = format!("weights-{:08}.safetensors", state.iteration);
         let path = self.dir.join(&name);
-        let tmp = self.dir.join(format!(".tmp-{name}"));
-        vars.save(&tmp)?;
-        std::fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .map_err(|e| LearnerError::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| LearnerError::io(&path, e))?;
+        replace_atomic(&path, |tmp| -> Result<()> { Ok(vars.save(tmp)?) })?;
         // Crash-safety tests kill the process here: new weights, old state.json.
         fail::fail_point!("checkpoint-weights-written", |_| std::process::abort());
         state.weights = name.clone();
         let text = serde_json::to_string_pretty(&state)
             .map_err(|e| LearnerError::Format(format!("cannot encode checkpoint state: {e}")))?;
-        write_atomic(&self.dir.join("state.json"), text.as_bytes())?;
+        write_atomic_bytes(&self.dir.join("state.json"), text.as_bytes())?;
         let entries = std::fs::read_dir(&self.dir).map_err(|e| LearnerError::io(&self.dir, e))?;
         for entry in entries.flatten() {
             let file = entry.file_name().to_string_lossy().to_string();

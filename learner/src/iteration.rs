@@ -602,7 +602,7 @@ impl<'a> Learner<'a> {
         if let Some(r) = &result {
             let text = serde_json::to_string_pretty(r)
                 .map_err(|e| LearnerError::Format(format!("cannot encode eval.json: {e}")))?;
-            crate::pseudo::write_atomic(&self.run.eval(), text.as_bytes())?;
+            foundobj_core::atomic::write_atomic_bytes(&self.run.eval(), text.as_bytes())?;
         }
         crate::plots::write_plots(&self.run.plots(), self.metrics.rows())?;
         Ok(result)

@@ -149,7 +149,10 @@ impl MetricsLog {
             text.push_str(&row.line());
             text.push('\n');
         }
-        crate::pseudo::write_atomic(&self.path, text.as_bytes())
+        Ok(foundobj_core::atomic::write_atomic_bytes(
+            &self.path,
+            text.as_bytes(),
+        )?)
     }
 
     /// Appends `row` (flushed to disk).

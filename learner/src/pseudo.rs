@@ -17,8 +17,8 @@
 //!    survive are stored — and when none survives, the stored masks stay as they were (the
 //!    reference does not rewrite the file then).
 
+use foundobj_core::atomic::write_atomic_bytes;
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -303,30 +303,10 @@ fn write_scene(dir: &Path, scene: &str, masks: &[PseudoMask]) -> Result<()> {
         masks: masks.to_vec(),
     })
     .map_err(|e| LearnerError::Format(format!("cannot encode pseudo labels of {scene}: {e}")))?;
-    write_atomic(&scene_path(dir, scene), text.as_bytes())
-}
-
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename,
-/// fsync of the folder.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .ok_or_else(|| LearnerError::Invalid(format!("{}: no file name", path.display())))?;
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let mut file = std::fs::File::create(&tmp).map_err(|e| LearnerError::io(&tmp, e))?;
-    file.write_all(bytes)
-        .and_then(|_| file.sync_all())
-        .map_err(|e| LearnerError::io(&tmp, e))?;
-    drop(file);
-    // Crash-safety tests kill the process here: the new bytes written, not yet in place.
-    fail::fail_point!("atomic-write-before-rename", |_| std::process::abort());
-    std::fs::rename(&tmp, path).map_err(|e| LearnerError::io(path, e))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    Ok(write_atomic_bytes(
+        &scene_path(dir, scene),
+        text.as_bytes(),
+    )?)
 }
 
 #[cfg(test)]

@@ -1,8 +1,7 @@
 //! Bank snapshots on disk: one JSON file holding every scene's bank, written atomically
-//! (temporary file, fsync, rename) so that a crash never leaves half a file.
+//! (temporary file, fsync, rename, folder fsync) so that a crash never leaves half a file.
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::Path;
 
 use foundobj_core::cutcost::BankSnapshot;
@@ -12,18 +11,12 @@ use crate::error::{Error, Result};
 /// Every scene's bank, by scene id.
 pub type Banks = BTreeMap<String, BankSnapshot>;
 
-/// Writes `banks` to `path` atomically.
+/// Writes `banks` to `path` atomically ([`foundobj_core::atomic`]).
 pub fn save(path: &Path, banks: &Banks) -> Result<()> {
-    let io = |e: std::io::Error| Error::Internal(format!("bank snapshot {}: {e}", path.display()));
-    let tmp = path.with_extension("json.tmp");
-    {
-        let mut file = std::fs::File::create(&tmp).map_err(io)?;
-        serde_json::to_writer(&mut file, banks)
-            .map_err(|e| Error::Internal(format!("bank snapshot {}: {e}", path.display())))?;
-        file.flush().map_err(io)?;
-        file.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
+    let text = serde_json::to_vec(banks)
+        .map_err(|e| Error::Internal(format!("bank snapshot {}: {e}", path.display())))?;
+    foundobj_core::atomic::write_atomic_bytes(path, &text)
+        .map_err(|e| Error::Internal(format!("bank snapshot: {e}")))
 }
 
 /// Reads the snapshot at `path`; `None` when there is none yet.

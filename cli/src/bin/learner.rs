@@ -122,7 +122,7 @@ fn main() -> anyhow::Result<()> {
             dataset: Some(dataset.clone()),
             train: Some(train.clone()),
         })?;
-        foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
+        foundobj_core::atomic::write_atomic_bytes(&run_config, text.as_bytes())?;
     }
     let result = match serve(
         ServeOptions {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::ply::write_atomic;
+use crate::atomic::write_atomic;
 use crate::{Error, Result};
 
 /// What a projection did to one scene.

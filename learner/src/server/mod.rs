@@ -31,8 +31,8 @@ use tonic::service::interceptor::InterceptedService;
 
 use crate::error::{LearnerError, Result};
 use crate::iteration::{Learner, Plan, TransportStats};
-use crate::pseudo::write_atomic;
 use crate::train::{PseudoEval, RunDir, TrainConfig};
+use foundobj_core::atomic::write_atomic_bytes;
 use service::{Completed, GrpcLearner, JoinInfo, LearnerState};
 
 /// How the learner process runs.
@@ -385,7 +385,10 @@ fn write_status_with(
     };
     let text = serde_json::to_string_pretty(&status)
         .map_err(|e| LearnerError::Format(format!("encoding status.json: {e}")))?;
-    write_atomic(&learner.run_dir().root.join("status.json"), text.as_bytes())
+    Ok(write_atomic_bytes(
+        &learner.run_dir().root.join("status.json"),
+        text.as_bytes(),
+    )?)
 }
 
 /// Publishes the learner's current policy as version `iteration`.

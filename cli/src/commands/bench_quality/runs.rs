@@ -216,7 +216,7 @@ fn train_row(
     let mut config = config.clone();
     config.train.eval_every = (config.train.iterations / 10).max(1);
     let text = toml::to_string(&config).context("encoding config.toml")?;
-    foundobj_learner::pseudo::write_atomic(&dir.join("config.toml"), text.as_bytes())?;
+    foundobj_core::atomic::write_atomic_bytes(&dir.join("config.toml"), text.as_bytes())?;
     let scorer = in_process_scorer(&config, &scenes.dataset, options.center_field)?;
     let mut trainer = Trainer::new(
         scenes.dataset.clone(),

@@ -282,7 +282,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         text.push_str(&format!("# {}\n", a.note));
     }
     text.push_str(&toml::to_string(&config).context("encoding config.toml")?);
-    foundobj_learner::pseudo::write_atomic(&run_config, text.as_bytes())?;
+    foundobj_core::atomic::write_atomic_bytes(&run_config, text.as_bytes())?;
     if args.single_process {
         single::run(&args, &out, &config, dataset)
     } else {

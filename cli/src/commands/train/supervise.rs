@@ -314,7 +314,7 @@ fn write_processes(out: &Path, procs: &Processes) -> anyhow::Result<()> {
         learner: procs.learner.pid(),
         actors: procs.actors.iter().map(Proc::pid).collect(),
     };
-    foundobj_learner::pseudo::write_atomic(
+    foundobj_core::atomic::write_atomic_bytes(
         &out.join("processes.json"),
         serde_json::to_string_pretty(&p)?.as_bytes(),
     )?;
@@ -727,7 +727,7 @@ fn summarise(
         "eval": eval,
         "error": error,
     });
-    foundobj_learner::pseudo::write_atomic(
+    foundobj_core::atomic::write_atomic_bytes(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
