@@ -557,6 +557,15 @@ impl Watch {
                 return Some(Err(e));
             }
         }
+        if self.interrupted && learner.restart_due.is_some() {
+            // Ctrl-C while the learner waits out its back-off: nothing to stop, nothing to
+            // restart.
+            return Some(Err(anyhow::anyhow!(
+                "interrupted while the learner was waiting to be restarted; see {}:\n{}",
+                learner.log.display(),
+                tail(&learner.log)
+            )));
+        }
         if learner.restart_due.is_some_and(|t| t <= now) {
             learner.restart_due = None;
             // Resume from the last checkpoint (or start again when there is none yet); the
@@ -591,7 +600,7 @@ impl Watch {
             {
                 return Some(Err(e));
             }
-            if a.restart_due.is_some_and(|t| t <= now) {
+            if a.restart_due.is_some_and(|t| t <= now && !self.interrupted) {
                 a.restart_due = None;
                 if let Err(e) = a.start(0, Duration::ZERO) {
                     return Some(Err(e));
