@@ -172,6 +172,16 @@ impl Dataset {
         self.manifest.feature_dim > 0 && !self.manifest.without_features.iter().any(|s| s == scene)
     }
 
+    /// The scenes of `names` without semantic features ([`Dataset::has_features`] false), in
+    /// order: what a preflight names when the reward rule needs the features.
+    pub fn without_features<'a>(&self, names: &'a [String]) -> Vec<&'a str> {
+        names
+            .iter()
+            .filter(|s| !self.has_features(s))
+            .map(String::as_str)
+            .collect()
+    }
+
     /// Loads `scene` with [`scene_file::read_scene`] and checks it against the manifest: the
     /// scene must be listed in a split, its file's name must match, and its feature dimension
     /// must be `feature_dim` (no features at all when [`Dataset::has_features`] is false).

@@ -139,7 +139,8 @@ impl RewardHandler {
     /// not be loaded again).
     fn evict(&self, keep: &[&str]) {
         let max = self.cache.max_loaded;
-        if max == 0 {
+        // The common case on the Score path: within the bound, nothing to look at.
+        if max == 0 || self.core.num_loaded() <= max {
             return;
         }
         let mut recent = lock(&self.recent);

@@ -142,7 +142,7 @@ fn check_features(dataset: &Dataset, rule: RewardRule) -> anyhow::Result<()> {
         return Ok(());
     }
     let names = dataset.scene_names();
-    let without: Vec<&String> = names.iter().filter(|s| !dataset.has_features(s)).collect();
+    let without = dataset.without_features(&names);
     if !names.is_empty() && without.len() == names.len() {
         anyhow::bail!(
             "dataset {} has no semantic features, and the {rule} rule needs them: start the \

@@ -79,11 +79,7 @@ fn check_features(
     if !rule.uses_semantic() {
         return Ok(None);
     }
-    let without: Vec<&str> = scenes
-        .iter()
-        .filter(|s| !dataset.has_features(s))
-        .map(String::as_str)
-        .collect();
+    let without = dataset.without_features(scenes);
     if without.is_empty() {
         return Ok(None);
     }
