@@ -1,4 +1,4 @@
-//! Generates the `foundobj.v1` messages and services with a vendored protoc, and the file
+//! Generates the `foundobj.v1` messages (and, with the `grpc` feature, the services) with a vendored protoc, and the file
 //! descriptor set that server reflection serves.
 
 use std::path::PathBuf;
@@ -13,7 +13,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     config.protoc_executable(protoc);
     // Bulk arrays travel as `bytes`; decode them into `bytes::Bytes` (no copy out of the frame).
     config.bytes(["."]);
+    // The services only with the `grpc` feature: the messages alone need neither tonic nor tokio.
+    let grpc = std::env::var_os("CARGO_FEATURE_GRPC").is_some();
     tonic_prost_build::configure()
+        .build_client(grpc)
+        .build_server(grpc)
         .file_descriptor_set_path(out.join("foundobj_v1_descriptor.bin"))
         .compile_with_config(
             config,

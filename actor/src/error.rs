@@ -1,9 +1,13 @@
-//! The actor crate's error type.
+//! The actor process's error type.
 
-/// What can go wrong while preparing scenes or sampling trajectories.
+use foundobj_agent::AgentError;
+use foundobj_scoring::ScoreError;
+
+/// What can go wrong while an actor works through its tasks.
 #[derive(Debug, thiserror::Error)]
 pub enum ActorError {
-    /// An input does not fit (wrong feature shape, unknown superpoint, bad configuration).
+    /// A task this actor cannot use (its scene does not load or prepare, its features or
+    /// policy do not fit, a malformed record), or a learner reply that makes no sense.
     #[error("{0}")]
     Invalid(String),
     /// A peer (learner, reward server) cannot be reached now; worth retrying.
@@ -15,7 +19,20 @@ pub enum ActorError {
     /// The reward scorer gave no verdict on a candidate ([`ScoreError::is_permanent`] tells
     /// whether rolling out again can help).
     #[error("reward scorer: {0}")]
-    Scorer(#[from] crate::reward::ScoreError),
+    Scorer(#[from] ScoreError),
+}
+
+impl From<AgentError> for ActorError {
+    /// A rollout's failure: the scorer's keeps its class, every other one makes the task
+    /// unusable.
+    fn from(e: AgentError) -> Self {
+        match e {
+            AgentError::Scorer(s) => ActorError::Scorer(s),
+            AgentError::Scene(m) | AgentError::Rollout(m) | AgentError::Record(m) => {
+                ActorError::Invalid(m)
+            }
+        }
+    }
 }
 
 /// Result with [`ActorError`].

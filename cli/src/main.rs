@@ -9,8 +9,8 @@ use clap::{Parser, Subcommand};
 #[command(version, about, long_about = None)]
 struct Cli {
     /// Log format of this process (and of the processes `train` starts).
-    #[arg(long, global = true, value_enum, default_value_t = foundobj::process::LogFormat::Text)]
-    log_format: foundobj::process::LogFormat,
+    #[arg(long, global = true, value_enum, default_value_t = foundobj_process::LogFormat::Text)]
+    log_format: foundobj_process::LogFormat,
     #[command(subcommand)]
     command: Command,
 }
@@ -57,8 +57,8 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    foundobj::process::init_tracing(cli.log_format);
-    let _failpoints = foundobj::process::failpoints();
+    foundobj_process::init_tracing(cli.log_format);
+    let _failpoints = foundobj_process::failpoints();
     match cli.command {
         Command::Synth(command) => commands::synth::run(command),
         Command::Prepare(args) => commands::prepare::run(*args),

@@ -17,10 +17,10 @@ use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
 use prost::Message;
 use reward_server::batching::BatchConfig;
-use reward_server::convert;
+use foundobj_reward_client::convert;
 use reward_server::handler::{Limits, RewardHandler};
 use reward_server::metrics::Metrics;
-use reward_server::scoring::{RewardRule, ScoringConfig, ScoringCore};
+use foundobj_scoring::{RewardRule, ScoringConfig, ScoringCore};
 
 /// The scene every Score request may name (written by `fuzz/seeds`).
 const SCENE_ID: &str = "row";

@@ -1,30 +1,18 @@
-//! The learner crate's error type.
+//! The learner process's error type.
 
-use std::path::{Path, PathBuf};
+use foundobj_training::TrainingError;
 
-/// What can go wrong in the learner.
+use crate::server::tasks::RunFailure;
+
+/// What can stop the learner process.
 #[derive(Debug, thiserror::Error)]
 pub enum LearnerError {
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// A file's contents are not what they should be.
-    #[error("{0}")]
-    Format(String),
-    /// An argument or configuration does not fit.
-    #[error("{0}")]
-    Invalid(String),
-    /// Scene data could not be loaded.
+    /// Training itself failed (files, configuration, the update, a checkpoint).
     #[error(transparent)]
-    Core(#[from] foundobj_core::Error),
-    /// A rollout failed.
-    #[error(transparent)]
-    Actor(#[from] foundobj_actor::ActorError),
+    Training(#[from] TrainingError),
+    /// A `--listen` address that cannot be served (malformed, or unsafe without a token).
+    #[error("{0}")]
+    Address(String),
     /// A transport could not be set up or failed (listening, serving).
     #[error("transport: {0}")]
     Transport(String),
@@ -33,21 +21,15 @@ pub enum LearnerError {
     ///
     /// [`FAILURES_TO_FAIL_THE_RUN`]: crate::server::tasks::FAILURES_TO_FAIL_THE_RUN
     #[error("the run cannot progress: {0}")]
-    TaskFailed(crate::server::tasks::RunFailure),
-    /// libtorch refused something (saving or loading weights).
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
-}
-
-impl LearnerError {
-    /// An I/O error on `path`.
-    pub fn io(path: &Path, source: std::io::Error) -> Self {
-        LearnerError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
+    TaskFailed(RunFailure),
 }
 
 /// Result with [`LearnerError`].
 pub type Result<T> = std::result::Result<T, LearnerError>;
+
+impl From<foundobj_core::Error> for LearnerError {
+    /// Scene data or a file the learner writes: the same class as in training.
+    fn from(e: foundobj_core::Error) -> Self {
+        LearnerError::Training(e.into())
+    }
+}

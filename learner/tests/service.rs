@@ -4,11 +4,11 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use foundobj_actor::wire::RecordLimits;
-use foundobj_learner::server::serve_grpc;
-use foundobj_learner::server::service::{JoinInfo, LearnerState};
+use foundobj_agent::wire::RecordLimits;
 use foundobj_proto::arrays::u32_bytes;
 use foundobj_proto::v1 as pb;
+use learner::server::serve_grpc;
+use learner::server::service::{JoinInfo, LearnerState};
 use pb::learner_service_client::LearnerServiceClient;
 use pb::next_task_response::Result as R;
 use prost::Message;
@@ -25,7 +25,7 @@ async fn start(
 ) -> (
     Arc<LearnerState>,
     LearnerServiceClient<tonic::transport::Channel>,
-    std::sync::mpsc::Receiver<foundobj_learner::server::service::Completed>,
+    std::sync::mpsc::Receiver<learner::server::service::Completed>,
 ) {
     let (tx, rx) = std::sync::mpsc::channel();
     let state = Arc::new(LearnerState::new(
@@ -44,7 +44,7 @@ async fn start(
     tokio::spawn(serve_grpc(
         state.clone(),
         listener,
-        foundobj_learner::server::GrpcOptions::default(),
+        learner::server::GrpcOptions::default(),
         std::future::pending(),
     ));
     let client = LearnerServiceClient::connect(format!("http://{addr}"))

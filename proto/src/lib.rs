@@ -6,16 +6,18 @@
 //! * `proto/foundobj/v1/learner.proto`: `LearnerService`, the rollout task and trajectory
 //!   records, and its shared-memory envelope.
 //!
-//! [`arrays`] holds the little-endian encoding of the bulk `bytes` fields.
+//! The tonic clients and servers come with the `grpc` feature; without it the crate is the
+//! messages alone. [`arrays`] holds the little-endian encoding of the bulk `bytes` fields.
 
 pub mod arrays;
 
-/// Generated messages, clients and servers of package `foundobj.v1`.
+/// Generated messages of package `foundobj.v1`, and its clients and servers with the `grpc`
+/// feature.
 #[allow(missing_docs, clippy::all)]
 pub mod v1 {
-    tonic::include_proto!("foundobj.v1");
+    include!(concat!(env!("OUT_DIR"), "/foundobj.v1.rs"));
 
     /// The encoded `FileDescriptorSet` of the package, for gRPC server reflection.
     pub const FILE_DESCRIPTOR_SET: &[u8] =
-        tonic::include_file_descriptor_set!("foundobj_v1_descriptor");
+        include_bytes!(concat!(env!("OUT_DIR"), "/foundobj_v1_descriptor.bin"));
 }

@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 
-use crate::error::{Error, Result};
 use crate::metrics::Metrics;
-use crate::scoring::{Candidate, ScoreResult, ScoringCore};
+use foundobj_reward_client::error::{Error, Result};
+use foundobj_scoring::{Candidate, ScoreResult, ScoringCore};
 
 /// Limits of the batcher.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -142,7 +142,7 @@ fn run(core: &ScoringCore, config: &BatchConfig, rx: &Receiver<Job>, metrics: &M
             .iter_mut()
             .flat_map(|j| std::mem::take(&mut j.candidates))
             .collect();
-        let mut results = core.score(&all).into_iter();
+        let mut results = core.score(&all).into_iter().map(|r| r.map_err(Error::from));
         for (job, size) in jobs.into_iter().zip(sizes) {
             // A caller that went away simply does not get its answer.
             let _ = job.reply.send(results.by_ref().take(size).collect());

@@ -13,8 +13,8 @@ use prost::Message;
 use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status};
 
-use crate::error::{Error, Result};
 use crate::handler::RewardHandler;
+use foundobj_reward_client::error::{Error, Result};
 
 /// The tonic service: unpacks each call into the shared envelope and hands it to the handler.
 #[derive(Debug, Clone)]

@@ -12,10 +12,10 @@ use serde::{Deserialize, Serialize};
 use tracing::Instrument;
 
 use crate::batching::{BatchConfig, Batcher};
-use crate::convert;
-use crate::error::{Error, Result};
 use crate::metrics::Metrics;
-use crate::scoring::{SceneSource, ScoringCore};
+use foundobj_reward_client::convert;
+use foundobj_reward_client::error::{Error, Result};
+use foundobj_scoring::{SceneSource, ScoringCore};
 
 /// Request limits (both transports).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -183,7 +183,7 @@ impl RewardHandler {
     }
 
     /// Loads `id` from the dataset (off the async threads).
-    async fn load_from_dataset(&self, id: String) -> Result<crate::scoring::SceneInfo> {
+    async fn load_from_dataset(&self, id: String) -> Result<foundobj_scoring::SceneInfo> {
         let core = self.core.clone();
         let dataset = self.dataset.clone();
         let info = tokio::task::spawn_blocking(move || -> Result<_> {
@@ -198,7 +198,7 @@ impl RewardHandler {
                     ds.root().display()
                 )));
             }
-            core.load_scene_from(&id, ds.load_scene(&id)?, SceneSource::Dataset)
+            Ok(core.load_scene_from(&id, ds.load_scene(&id)?, SceneSource::Dataset)?)
         })
         .await
         .map_err(|e| Error::Internal(format!("scene loader failed: {e}")))??;
@@ -207,7 +207,7 @@ impl RewardHandler {
     }
 
     /// Metrics and log of a scene just loaded.
-    fn loaded(&self, info: &crate::scoring::SceneInfo) {
+    fn loaded(&self, info: &foundobj_scoring::SceneInfo) {
         self.metrics.set_scenes(self.core.num_loaded());
         self.metrics.set_bank_len(&info.scene_id, info.bank_len);
         tracing::info!(scene = %info.scene_id, points = info.num_points, superpoints = info.num_superpoints, "scene loaded");
@@ -303,7 +303,7 @@ impl RewardHandler {
             let scene_id = id.clone();
             let info = tokio::task::spawn_blocking(move || -> Result<_> {
                 let scene = convert::scene_from_data(&scene_id, &data, dim)?;
-                core.load_scene_from(&scene_id, scene, SceneSource::Inline)
+                Ok(core.load_scene_from(&scene_id, scene, SceneSource::Inline)?)
             })
             .await
             .map_err(|e| Error::Internal(format!("scene loader failed: {e}")))??;

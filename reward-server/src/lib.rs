@@ -1,25 +1,17 @@
-//! foundobj's reward server: scores object candidates for the RL agent and for researchers.
+//! The reward server process: the scoring core ([`foundobj_scoring`]) behind gRPC and shared
+//! memory, for the RL agent's actors and for researchers. Its callers use
+//! [`foundobj_reward_client`]; the binary is `src/main.rs`.
 //!
-//! * [`scoring`]: the scoring core (eligibility, geometric and semantic paths, cost banks),
-//!   synchronous and thread-safe, reused in-process by the agent.
-//! * [`handler`]: one request handler behind both transports (limits, metrics, tracing), with
-//!   [`batching`] across callers in front of the core.
-//! * [`grpc`] and [`shm`]: the transports (shared memory through `foundobj_shm`); [`client`]:
-//!   one client for either address; [`pool`]: several servers, each scene routed to one.
-//! * [`server`]: a whole server (listeners, shutdown); [`metrics`], [`snapshot`]: operations.
-//! * [`error`]: the error type and its gRPC status codes; [`convert`]: message conversions.
+//! * [`handler`]: one request handler behind both transports (limits, metrics, tracing, the
+//!   scene cache), with [`batching`] across callers in front of the core.
+//! * [`grpc`] and [`shm`]: the transports (shared memory through `foundobj_shm`).
+//! * [`server`]: a whole server (listeners, shutdown); [`metrics`]: operations.
 
 pub mod batching;
-pub mod client;
-pub mod convert;
-pub mod error;
 pub mod grpc;
 pub mod handler;
 pub mod metrics;
-pub mod pool;
-pub mod scoring;
 pub mod server;
 pub mod shm;
-pub mod snapshot;
 
-pub use error::{Error, Result};
+pub use foundobj_reward_client::{Error, Result};

@@ -7,7 +7,7 @@ use prometheus::{
     TextEncoder,
 };
 
-use crate::error::{Error, Result};
+use foundobj_reward_client::error::{Error, Result};
 
 /// Every metric the server exports (one registry per server).
 #[derive(Debug, Clone)]

@@ -9,10 +9,12 @@ use std::time::Duration;
 use foundobj_security::ServerSecurity;
 use tokio::sync::watch;
 
-use crate::error::{Error, Result};
 use crate::handler::RewardHandler;
-use crate::shm::{ShmConfig, ShmServer, parse_address, start_server};
-use crate::{grpc, metrics, snapshot};
+use crate::shm::{ShmConfig, ShmServer, start_server};
+use crate::{grpc, metrics};
+use foundobj_reward_client::error::{Error, Result};
+use foundobj_reward_client::shm::parse_address;
+use foundobj_scoring::snapshot;
 
 /// One listening address.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -8,10 +8,10 @@ mod common;
 use std::sync::Arc;
 
 use foundobj_core::dataset::{Dataset, DatasetManifest};
+use foundobj_scoring::{Candidate, ScoringConfig, ScoringCore};
 use reward_server::batching::BatchConfig;
 use reward_server::handler::{Limits, RewardHandler, SceneCache};
 use reward_server::metrics::Metrics;
-use reward_server::scoring::{Candidate, ScoringConfig, ScoringCore};
 
 fn dataset(root: &std::path::Path) -> Dataset {
     let mut ds = Dataset::create(
@@ -35,7 +35,7 @@ fn dataset(root: &std::path::Path) -> Dataset {
 
 async fn server(tag: &str, ds: Dataset, cache: SceneCache) -> common::server::TestServer {
     let config = ScoringConfig {
-        rule: reward_server::scoring::RewardRule::SemanticOnly,
+        rule: foundobj_scoring::RewardRule::SemanticOnly,
         ..ScoringConfig::default()
     };
     let handler = RewardHandler::new(
@@ -60,7 +60,7 @@ fn candidates(scene: &str) -> Vec<Candidate> {
         .collect()
 }
 
-async fn loaded(c: &mut reward_server::client::RewardClient) -> Vec<String> {
+async fn loaded(c: &mut foundobj_reward_client::client::RewardClient) -> Vec<String> {
     let mut ids: Vec<String> = c
         .list_scenes()
         .await
@@ -108,7 +108,7 @@ async fn scenes_load_on_first_use_and_the_least_recently_used_is_unloaded_with_i
 
     // Malformed ids are the caller's mistake; a well-formed unknown one is not found.
     let mut c = common::server::connect(&t.grpc).await;
-    fn code<T>(r: reward_server::Result<T>) -> reward_server::Error {
+    fn code<T>(r: reward_server::Result<T>) -> foundobj_reward_client::Error {
         r.map(|_| ()).unwrap_err()
     }
     let e = code(
@@ -119,22 +119,22 @@ async fn scenes_load_on_first_use_and_the_least_recently_used_is_unloaded_with_i
         .await,
     );
     assert!(
-        matches!(&e, reward_server::Error::InvalidArgument(m) if m.contains("candidate 0: scene_id is empty")),
+        matches!(&e, foundobj_reward_client::Error::InvalidArgument(m) if m.contains("candidate 0: scene_id is empty")),
         "{e:?}"
     );
     let e = code(c.get_bank("").await);
     assert!(
-        matches!(e, reward_server::Error::InvalidArgument(_)),
+        matches!(e, foundobj_reward_client::Error::InvalidArgument(_)),
         "{e:?}"
     );
     let e = code(c.get_bank("../a").await);
     assert!(
-        matches!(e, reward_server::Error::InvalidArgument(_)),
+        matches!(e, foundobj_reward_client::Error::InvalidArgument(_)),
         "{e:?}"
     );
     let e = code(c.get_bank("zzz").await);
     assert!(
-        matches!(&e, reward_server::Error::NotFound(m) if m.contains("not in the dataset")),
+        matches!(&e, foundobj_reward_client::Error::NotFound(m) if m.contains("not in the dataset")),
         "{e:?}"
     );
     t.server.shutdown().await.unwrap();
@@ -155,7 +155,7 @@ async fn without_autoload_a_scene_must_be_loaded_first() {
     let mut c = common::server::connect(&t.grpc).await;
     let e = c.get_bank("a").await.unwrap_err();
     assert!(
-        matches!(&e, reward_server::Error::NotFound(m) if m.contains("load it with LoadScene")),
+        matches!(&e, foundobj_reward_client::Error::NotFound(m) if m.contains("load it with LoadScene")),
         "{e:?}"
     );
     c.load_scene(foundobj_proto::v1::LoadSceneRequest {

@@ -5,8 +5,8 @@ mod common;
 
 use foundobj_core::cutcost::CutCostConfig;
 use foundobj_proto::v1 as pb;
+use foundobj_scoring::{Candidate, RewardRule, ScoringConfig, ScoringCore};
 use reward_server::handler::Limits;
-use reward_server::scoring::{Candidate, RewardRule, ScoringConfig, ScoringCore};
 
 fn config() -> ScoringConfig {
     ScoringConfig {

@@ -5,9 +5,9 @@ mod common;
 
 use foundobj_models::center_field::{CenterField, CenterFieldConfig};
 use foundobj_proto::v1 as pb;
+use foundobj_scoring::{Candidate, RewardRule, ScoringConfig, ScoringCore};
 use reward_server::batching::BatchConfig;
 use reward_server::handler::Limits;
-use reward_server::scoring::{Candidate, RewardRule, ScoringConfig, ScoringCore};
 
 /// A small real network: random weights from a fixed seed, so the test does not depend on the
 /// shipped checkpoint.
@@ -97,7 +97,7 @@ fn candidates_too_large_for_the_centre_field_skip_it() {
     // The test scene's eligible candidates are under 6000 voxels: lower the gate instead.
     let narrow = ScoringCore::with_center_field(
         ScoringConfig {
-            eligibility: reward_server::scoring::EligibilityConfig {
+            eligibility: foundobj_scoring::EligibilityConfig {
                 center_field_max_voxels_exclusive: 900,
                 ..Default::default()
             },

@@ -7,9 +7,9 @@ mod common;
 use std::time::Duration;
 
 use foundobj_proto::v1 as pb;
+use foundobj_reward_client::pool::RewardPool;
+use foundobj_scoring::{Candidate, RewardRule, ScoringConfig};
 use reward_server::handler::Limits;
-use reward_server::pool::RewardPool;
-use reward_server::scoring::{Candidate, RewardRule, ScoringConfig};
 
 fn semantic() -> ScoringConfig {
     ScoringConfig {

@@ -3,8 +3,8 @@
 mod common;
 
 use foundobj_core::cutcost::CutCostConfig;
-use reward_server::Error;
-use reward_server::scoring::{Candidate, Gate, RewardRule, ScoringConfig, ScoringCore};
+use foundobj_scoring::Error;
+use foundobj_scoring::{Candidate, Gate, RewardRule, ScoringConfig, ScoringCore};
 
 fn semantic_core(config: ScoringConfig) -> ScoringCore {
     let core = ScoringCore::new(ScoringConfig {
@@ -98,7 +98,7 @@ fn every_gate_is_named() {
     // Two strips: 500 voxels but 0.38 m wide.
     let narrow = ScoringCore::new(ScoringConfig {
         rule: RewardRule::SemanticOnly,
-        eligibility: reward_server::scoring::EligibilityConfig {
+        eligibility: foundobj_scoring::EligibilityConfig {
             min_superpoints: 2,
             ..Default::default()
         },
@@ -134,7 +134,7 @@ fn bad_candidates_are_invalid_arguments_naming_the_problem() {
         assert!(scored.to_string().contains(needle), "{scored}");
     }
     let err = core.check(&[cand("nowhere", vec![1])]).unwrap_err();
-    assert_eq!(err.code(), tonic::Code::NotFound, "{err}");
+    assert!(matches!(err, Error::NotFound(_)), "{err}");
     assert!(
         core.bank("a").unwrap().entries.is_empty(),
         "errors change nothing"

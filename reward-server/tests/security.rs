@@ -9,14 +9,14 @@ use std::time::Duration;
 
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
+use foundobj_reward_client::Error;
+use foundobj_reward_client::client::RewardClient;
+use foundobj_scoring::{RewardRule, ScoringConfig, ScoringCore};
 use foundobj_security::testing::TestCertificates;
 use foundobj_security::{ClientSecurity, ServerSecurity, Token};
-use reward_server::Error;
 use reward_server::batching::BatchConfig;
-use reward_server::client::RewardClient;
 use reward_server::handler::{Limits, RewardHandler};
 use reward_server::metrics::Metrics;
-use reward_server::scoring::{RewardRule, ScoringConfig, ScoringCore};
 use reward_server::server::{Listen, RunningServer, ServerOptions};
 
 const TOKEN: &str = "test-token-0123456789abcdef";
@@ -112,7 +112,7 @@ async fn the_token_is_required_and_checked_and_health_needs_none() {
     let info = right
         .load_scene(pb::LoadSceneRequest {
             scene_id: "up".into(),
-            inline: Some(reward_server::convert::scene_data(&common::scene(
+            inline: Some(foundobj_reward_client::convert::scene_data(&common::scene(
                 "up", true,
             ))),
             replace: false,
@@ -195,7 +195,7 @@ async fn tls_round_trip_with_a_certificate_made_here() {
         let info = c
             .load_scene(pb::LoadSceneRequest {
                 scene_id: "a".into(),
-                inline: Some(reward_server::convert::scene_data(&common::scene(
+                inline: Some(foundobj_reward_client::convert::scene_data(&common::scene(
                     "a", true,
                 ))),
                 replace: true,
@@ -204,7 +204,7 @@ async fn tls_round_trip_with_a_certificate_made_here() {
             .unwrap();
         assert_eq!(info.num_superpoints, common::FLOOR + 1);
         let scored = c
-            .score(&[reward_server::scoring::Candidate {
+            .score(&[foundobj_scoring::Candidate {
                 scene: "a".into(),
                 superpoints: common::object(2),
             }])

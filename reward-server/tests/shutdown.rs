@@ -6,9 +6,9 @@ mod common;
 use std::time::Duration;
 
 use foundobj_proto::v1 as pb;
+use foundobj_reward_client::shm::ShmClient;
+use foundobj_scoring::{Candidate, RewardRule, ScoringConfig};
 use reward_server::handler::Limits;
-use reward_server::scoring::{Candidate, RewardRule, ScoringConfig};
-use reward_server::shm::ShmClient;
 
 fn semantic() -> ScoringConfig {
     ScoringConfig {

@@ -4,10 +4,10 @@
 mod common;
 
 use foundobj_proto::v1 as pb;
-use reward_server::Error;
-use reward_server::convert::{f32_bytes, scene_data};
+use foundobj_reward_client::Error;
+use foundobj_reward_client::convert::{f32_bytes, scene_data};
+use foundobj_scoring::{Candidate, RewardRule, ScoringConfig};
 use reward_server::handler::Limits;
-use reward_server::scoring::{Candidate, RewardRule, ScoringConfig};
 
 fn semantic() -> ScoringConfig {
     ScoringConfig {
@@ -65,7 +65,7 @@ async fn both_transports_give_identical_results_and_banks() {
     assert!(by_grpc.iter().any(|r| r.success) && by_grpc.iter().any(|r| !r.success));
 
     // The same results as the in-process core.
-    let core = reward_server::scoring::ScoringCore::new(semantic()).unwrap();
+    let core = foundobj_scoring::ScoringCore::new(semantic()).unwrap();
     core.load_scene("a", common::scene("a", true)).unwrap();
     let direct: Vec<_> = core
         .score(&candidates)
@@ -346,9 +346,9 @@ async fn health_and_reflection_answer_for_grpcurl() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn shm_errors_name_the_reward_server() {
+    use foundobj_reward_client::shm::{SERVICE, ShmClient};
     use foundobj_shm::{BoxReply, ShmConfig, ShmHandler, ShmServer};
     use prost::Message;
-    use reward_server::shm::{SERVICE, ShmClient};
     use std::time::Duration;
 
     // Bytes that are no RewardRequest: answered with InvalidArgument, and serving goes on.

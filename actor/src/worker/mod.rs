@@ -16,15 +16,16 @@ use foundobj_core::dataset::Dataset;
 use foundobj_models::policy::{PolicyConfig, PolicyNet};
 use foundobj_proto::arrays::u32_values;
 use foundobj_proto::v1 as pb;
-use reward_server::pool::RewardPool;
+use foundobj_reward_client::pool::RewardPool;
 use serde::Deserialize;
 use tch::Device;
 use tch::nn::VarStore;
 
-use crate::remote::RemoteScorer;
-use crate::rollout::run_task;
-use crate::wire::{features_from_record, trajectory_record};
-use crate::{ActorError, PrepareConfig, PreparedScene, Result, RolloutConfig};
+use crate::{ActorError, Result};
+use foundobj_agent::rollout::run_task;
+use foundobj_agent::wire::{features_from_record, trajectory_record};
+use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig};
+use foundobj_reward_client::RemoteScorer;
 use link::LearnerLink;
 
 /// What the actor needs of the run's training configuration (the learner's `TrainConfig`
@@ -48,7 +49,7 @@ pub struct WorkerOptions {
     /// The learner's address.
     pub learner: String,
     /// The reward servers' addresses (default: the ones the learner names); scenes are
-    /// routed to them by [`reward_server::pool`]'s rule.
+    /// routed to them by [`foundobj_reward_client::pool`]'s rule.
     pub reward: Vec<String>,
     /// The dataset folder (default: the one the learner names).
     pub dataset: Option<PathBuf>,
@@ -434,7 +435,7 @@ impl Worker {
         &mut self,
         task: &pb::RolloutTask,
         scorer: &RemoteScorer,
-    ) -> Result<crate::rollout::Sampled> {
+    ) -> Result<foundobj_agent::rollout::Sampled> {
         // For the fail-fast tests: `FAILPOINTS=actor-roll-out=return(WHY)` makes every task
         // unusable, a deterministic failure the learner must end the run with.
         fail::fail_point!("actor-roll-out", |why: Option<String>| Err(
@@ -460,7 +461,7 @@ impl Worker {
         let features = features_from_record(&task.features, prepared.num_superpoints(), dim)?;
         let anchors = u32_values(&task.anchors)
             .ok_or_else(|| ActorError::Invalid(format!("task {}: ragged anchors", task.task_id)))?;
-        run_task(
+        Ok(run_task(
             policy,
             &prepared,
             &features,
@@ -468,6 +469,6 @@ impl Worker {
             task.seed,
             scorer,
             &self.config.rollout,
-        )
+        )?)
     }
 }

@@ -2,8 +2,6 @@
 
 pub mod baseline;
 pub mod bench;
-pub mod bench_quality;
-pub mod bench_rollout;
 pub mod center_field;
 pub mod dbscan;
 pub mod eval;

@@ -7,8 +7,8 @@ use anyhow::{Context, bail};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
-use reward_server::client::RewardClient;
-use reward_server::scoring::{Candidate, ScoreResult};
+use foundobj_reward_client::client::RewardClient;
+use foundobj_scoring::{Candidate, ScoreResult};
 
 /// Arguments.
 #[derive(clap::Args, Debug)]

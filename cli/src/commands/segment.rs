@@ -9,15 +9,15 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use foundobj_actor::RewardScorer;
-use foundobj_actor::remote::RemoteScorer;
 use foundobj_core::dataset::Dataset;
 use foundobj_core::export::write_prediction_files;
-use foundobj_learner::inference::{
+use foundobj_reward_client::RemoteScorer;
+use foundobj_reward_client::pool::RewardPool;
+use foundobj_scoring::RewardScorer;
+use foundobj_training::inference::{
     MaskScore, NeverAccept, SegmentOptions, Segmenter, scene_predictions,
 };
-use foundobj_learner::train::RunDir;
-use reward_server::pool::RewardPool;
+use foundobj_training::train::RunDir;
 use serde::Serialize;
 
 use super::export::write_mask_ply;

@@ -1,5 +1,5 @@
 //! The learner process of a distributed run (DESIGN §1–2): [`serve`] runs the learner's
-//! iterations ([`crate::iteration`]) with their tasks rolled out by actor processes that
+//! iterations ([`foundobj_training::iteration`]) with their tasks rolled out by actor processes that
 //! call `LearnerService` over gRPC and/or shared memory.
 //!
 //! Per iteration the plan's tasks go into the [`tasks::TaskBook`]; actors take them
@@ -20,8 +20,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use foundobj_actor::rollout::Sampled;
-use foundobj_actor::wire::features_record;
+use foundobj_agent::rollout::Sampled;
+use foundobj_agent::wire::features_record;
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::arrays::u32_bytes;
 use foundobj_proto::v1 as pb;
@@ -30,9 +30,10 @@ use serde::Serialize;
 use tonic::service::interceptor::InterceptedService;
 
 use crate::error::{LearnerError, Result};
-use crate::iteration::{Learner, Plan, TransportStats};
-use crate::train::{PseudoEval, RunDir, TrainConfig};
 use foundobj_core::atomic::write_atomic_bytes;
+use foundobj_training::TrainingError;
+use foundobj_training::iteration::{Learner, Plan, TransportStats};
+use foundobj_training::train::{PseudoEval, RunDir, TrainConfig};
 use service::{Completed, GrpcLearner, JoinInfo, LearnerState};
 
 /// How the learner process runs.
@@ -83,7 +84,7 @@ impl Default for GrpcOptions {
 
 /// The learner's exit status when the run failed for good ([`LearnerError::TaskFailed`]):
 /// `foundobj train` stops the run instead of restarting the learner.
-pub const EXIT_RUN_FAILED: i32 = 3;
+pub use foundobj_process::EXIT_RUN_FAILED;
 
 /// `status.json`: what the run is doing, rewritten after every iteration.
 #[derive(Debug, Clone, Serialize)]
@@ -216,12 +217,12 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     for address in options.listen.iter().filter(|a| !a.starts_with("shm://")) {
         let addr: SocketAddr = address
             .parse()
-            .map_err(|e| LearnerError::Invalid(format!("--listen {address:?}: {e}")))?;
+            .map_err(|e| LearnerError::Address(format!("--listen {address:?}: {e}")))?;
         options
             .grpc
             .security
             .check_listen(addr)
-            .map_err(|e| LearnerError::Invalid(e.to_string()))?;
+            .map_err(|e| LearnerError::Address(e.to_string()))?;
         tcp.push(addr);
     }
     let mut tcp = tcp.into_iter();
@@ -229,12 +230,12 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     let run = RunDir {
         root: options.run.clone(),
     };
-    std::fs::create_dir_all(&run.root).map_err(|e| LearnerError::io(&run.root, e))?;
+    std::fs::create_dir_all(&run.root).map_err(|e| TrainingError::io(&run.root, e))?;
     let config = options.config.clone();
     let mut learner = Learner::new(dataset, run.clone(), config.clone(), None, options.resume)?;
     let (tx, rx) = std::sync::mpsc::channel::<Completed>();
     let config_toml = toml::to_string(&config)
-        .map_err(|e| LearnerError::Format(format!("encoding the configuration: {e}")))?;
+        .map_err(|e| TrainingError::Format(format!("encoding the configuration: {e}")))?;
     let state = Arc::new(LearnerState::new(
         JoinInfo {
             run_id: run
@@ -384,7 +385,7 @@ fn write_status_with(
         resumed_from: totals.resumed_from,
     };
     let text = serde_json::to_string_pretty(&status)
-        .map_err(|e| LearnerError::Format(format!("encoding status.json: {e}")))?;
+        .map_err(|e| TrainingError::Format(format!("encoding status.json: {e}")))?;
     Ok(write_atomic_bytes(
         &learner.run_dir().root.join("status.json"),
         text.as_bytes(),

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use foundobj_actor::rollout::Sampled;
-use foundobj_actor::wire::trajectory_from_record;
+use foundobj_agent::rollout::Sampled;
+use foundobj_agent::wire::trajectory_from_record;
 use foundobj_proto::v1 as pb;
 use pb::learner_reply::Result as Reply;
 use pb::learner_request::Call;

@@ -8,7 +8,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use foundobj_actor::wire::RecordLimits;
+use foundobj_agent::wire::RecordLimits;
 use foundobj_proto::v1 as pb;
 
 /// The process that holds a task.

@@ -5,11 +5,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use foundobj_core::dataset::Dataset;
+use foundobj_reward_client::client::RewardClient;
+use foundobj_scoring::{ScoringConfig, ScoringCore};
 use reward_server::batching::BatchConfig;
-use reward_server::client::RewardClient;
 use reward_server::handler::{Limits, RewardHandler};
 use reward_server::metrics::Metrics;
-use reward_server::scoring::{ScoringConfig, ScoringCore};
 use reward_server::server::{Listen, RunningServer, ServerOptions};
 
 /// A running server and how to reach it.

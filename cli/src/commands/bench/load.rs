@@ -1,8 +1,9 @@
-//! `foundobj bench load`: the load test of the reward server. It starts a real server in this
+//! `foundobj bench load`: the load test of the reward server. It starts a real `reward-server`
 //! process (gRPC on 127.0.0.1:0 with a shared token, and shared memory), then for a fixed time
-//! (and at most a given number of requests) drives it with concurrent clients over both transports sending a mix of valid requests and
-//! invalid ones of known kinds, and reports latency percentiles, the status codes by kind, and
-//! the resident memory over the run. It fails when a valid request failed, an invalid one got
+//! (and at most a given number of requests) drives it with concurrent clients over both
+//! transports sending a mix of valid requests and invalid ones of known kinds, and reports
+//! latency percentiles, the status codes by kind, and the server's resident memory over the
+//! run. It fails when a valid request failed, an invalid one got
 //! another status than its kind's, or memory grew in the second half of the run.
 
 use std::collections::BTreeMap;
@@ -13,18 +14,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
-use foundobj_security::{ClientSecurity, ServerSecurity, Token};
+use foundobj_reward_client::client::RewardClient;
+use foundobj_scoring::RewardRule;
+use foundobj_security::{ClientSecurity, Token};
 use pb::reward_request::Call;
 use rand::{Rng, SeedableRng};
-use reward_server::batching::BatchConfig;
-use reward_server::client::RewardClient;
-use reward_server::handler::{Limits, RewardHandler};
-use reward_server::metrics::Metrics;
-use reward_server::scoring::{RewardRule, SceneSource, ScoringConfig, ScoringCore};
-use reward_server::server::{Listen, RunningServer, ServerOptions};
 use tonic::Code;
 
-use super::{draw_candidates, percentile};
+use super::{draw_candidates, percentile, sibling};
 
 /// Arguments of `bench load`.
 #[derive(clap::Args, Debug)]
@@ -245,9 +242,9 @@ async fn client(
     samples
 }
 
-/// `VmRSS` and `VmHWM` of this process, KiB.
-fn memory_kib() -> (u64, u64) {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+/// `VmRSS` and `VmHWM` of process `pid`, KiB.
+fn memory_kib(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
     let field = |name: &str| {
         status
             .lines()
@@ -279,19 +276,80 @@ fn latency(samples: &[&Sample]) -> serde_json::Value {
     })
 }
 
-fn server_core(rule: RewardRule) -> anyhow::Result<ScoringCore> {
-    let config = ScoringConfig {
-        rule,
-        ..ScoringConfig::default()
-    };
-    Ok(if rule == RewardRule::SemanticOnly {
-        ScoringCore::new(config)?
-    } else {
-        let path = foundobj_models::center_field::default_checkpoint();
-        let cf = foundobj_models::center_field::CenterField::load(&path, tch::Device::Cpu)
-            .with_context(|| format!("loading the centre field {}", path.display()))?;
-        ScoringCore::with_center_field(config, cf)?
-    })
+/// The reward server under test: a child process, stopped (SIGTERM, then killed) on drop.
+struct Server {
+    child: std::process::Child,
+    grpc: String,
+}
+
+impl Server {
+    /// Starts `reward-server` on `dataset` with `rule`, serving `scene` (preloaded) on
+    /// 127.0.0.1:0 and `shm://shm_name`, requiring `token`; returns once it listens.
+    fn start(
+        dataset: &std::path::Path,
+        scene: &str,
+        rule: RewardRule,
+        shm_name: &str,
+        token: &str,
+        max_message_bytes: usize,
+    ) -> anyhow::Result<Self> {
+        use std::io::BufRead;
+        let mut child = std::process::Command::new(sibling("reward-server")?)
+            .arg("--dataset")
+            .arg(dataset)
+            .args([
+                "--listen",
+                "127.0.0.1:0",
+                "--listen",
+                &format!("shm://{shm_name}"),
+            ])
+            .args(["--rule", &rule.to_string(), "--preload", scene])
+            .args(["--max-message-bytes", &max_message_bytes.to_string()])
+            .env("FOUNDOBJ_TOKEN", token)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::inherit())
+            .spawn()
+            .context("starting reward-server")?;
+        let stdout = child.stdout.take().context("reward-server's stdout")?;
+        let mut server = Server {
+            child,
+            grpc: String::new(),
+        };
+        for line in std::io::BufReader::new(stdout).lines() {
+            let line = line?;
+            if let Some(addr) = line.strip_prefix("listening grpc://") {
+                server.grpc = format!("http://{addr}");
+            }
+            if line.starts_with("listening shm://") {
+                break;
+            }
+        }
+        if server.grpc.is_empty() {
+            bail!("reward-server exited before it listened (see its log above)");
+        }
+        Ok(server)
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 /// Runs the load test.
@@ -318,8 +376,6 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
     let scene = ds.load_scene(&scene_id)?;
     let num_superpoints = scene.num_superpoints() as u32;
     let candidates = draw_candidates(&scene, 4096, 4, args.seed);
-    let core = server_core(rule)?;
-    core.load_scene_from(&scene_id, scene, SceneSource::Dataset)?;
 
     let token_text = format!(
         "load-{:016x}{:016x}",
@@ -332,30 +388,17 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let shm_name = format!("foundobj-load-{}", std::process::id());
+    let server = Server::start(
+        &args.dataset,
+        &scene_id,
+        rule,
+        &shm_name,
+        &token_text,
+        args.max_message_bytes,
+    )?;
+    let pid = server.pid();
     let report = runtime.block_on(async {
-        let handler = Arc::new(RewardHandler::new(
-            Arc::new(core),
-            Some(ds),
-            BatchConfig::default(),
-            Limits {
-                max_message_bytes: args.max_message_bytes,
-                ..Limits::default()
-            },
-            Arc::new(Metrics::new()?),
-        )?);
-        let server = RunningServer::start(
-            handler,
-            ServerOptions {
-                listen: vec![
-                    Listen::Grpc("127.0.0.1:0".parse()?),
-                    Listen::Shm(shm_name.clone()),
-                ],
-                security: ServerSecurity::new(Some(token.clone()), None, 0.0, 0),
-                ..ServerOptions::default()
-            },
-        )
-        .await?;
-        let grpc = format!("http://{}", server.grpc_addrs()[0]);
+        let grpc = server.grpc.clone();
         let timeout = Duration::from_secs(30);
         let max = args.max_message_bytes * 4;
         let right = ClientSecurity::new(Some(token.clone()), None);
@@ -379,7 +422,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
                 "shm",
             ));
         }
-        let (rss_before, _) = memory_kib();
+        let (rss_before, _) = memory_kib(pid);
         let start = Instant::now();
         let duration = Duration::from_secs_f64(args.duration_s);
         let work = Arc::new(Workload {
@@ -402,7 +445,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             let done = done.clone();
             tokio::spawn(async move {
                 while !done.load(std::sync::atomic::Ordering::Acquire) {
-                    let (rss, _) = memory_kib();
+                    let (rss, _) = memory_kib(pid);
                     rss_samples
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())
@@ -428,8 +471,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
         let wall = start.elapsed().as_secs_f64();
         done.store(true, std::sync::atomic::Ordering::Release);
         sampler.await?;
-        let (rss_end, hwm) = memory_kib();
-        server.shutdown().await?;
+        let (rss_end, hwm) = memory_kib(pid);
         let rss = rss_samples
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -444,6 +486,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             &rss,
         ))
     })?;
+    drop(server);
     let ok = report["ok"].as_bool().unwrap_or(false);
     if args.json {
         println!("{report}");

@@ -17,21 +17,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use foundobj_core::dataset::Dataset;
-use foundobj_learner::train::TrainConfig;
-use reward_server::scoring::{RewardRule, ScoringConfig};
-use serde::{Deserialize, Serialize};
+pub use foundobj_training::run_config::RunConfig;
+use foundobj_training::run_config::{self, ConfigFile, Section};
 
 /// The dataset `foundobj train` uses, and synthesises when it is absent.
 pub const DEFAULT_DATASET: &str = "data/synthetic";
 
-/// How the processes of a supervised run talk.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Transport {
-    /// iceoryx2 shared memory.
-    Shm,
-    /// gRPC over loopback.
-    Grpc,
-}
+pub use foundobj_process::Transport;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -103,85 +95,14 @@ pub struct Args {
     pub restart_window_min: f64,
 }
 
-/// The run's config.toml.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunConfig {
-    /// The dataset folder.
-    pub dataset: PathBuf,
-    /// The training loop.
-    #[serde(default)]
-    pub train: TrainConfig,
-    /// The reward scoring core.
-    #[serde(default = "default_reward")]
-    pub reward: ScoringConfig,
-}
-
-impl RunConfig {
-    /// Reads the config.toml of the run folder `run` (what `export` and `segment` start from).
-    pub fn read(run: &foundobj_learner::train::RunDir) -> anyhow::Result<Self> {
-        let path = run.config();
-        let text = std::fs::read_to_string(&path).with_context(|| {
-            format!(
-                "reading {} (is {} a run written by foundobj train?)",
-                path.display(),
-                run.root.display()
-            )
-        })?;
-        toml::from_str(&text).with_context(|| format!("{}: invalid", path.display()))
-    }
-}
-
-/// The reward section's default: the reference's scoring with the semantic-only rule (the
-/// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
-pub fn default_reward() -> ScoringConfig {
-    ScoringConfig {
-        rule: RewardRule::SemanticOnly,
-        ..ScoringConfig::default()
-    }
-}
-
-/// A partial config file: every section optional.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ConfigFile {
-    dataset: Option<PathBuf>,
-    #[serde(default)]
-    train: Option<TrainConfig>,
-    #[serde(default)]
-    reward: Option<ScoringConfig>,
-}
-
-fn read_toml(path: &Path) -> anyhow::Result<ConfigFile> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("{}: invalid configuration", path.display()))
-}
-
 /// The configuration of a run over `dataset` that `file` (a `--config` TOML file, its
 /// dataset ignored) describes, `foundobj train`'s defaults for what it leaves out.
 pub fn config_from_file(dataset: &Path, file: Option<&Path>) -> anyhow::Result<RunConfig> {
-    let (train, reward) = match file.map(read_toml).transpose()? {
-        Some(f) => (f.train, f.reward),
-        None => (None, None),
+    let file = match file {
+        Some(path) => run_config::read(path, Section::Train)?,
+        None => ConfigFile::default(),
     };
-    Ok(RunConfig {
-        dataset: dataset.to_path_buf(),
-        train: train.unwrap_or_default(),
-        reward: reward.unwrap_or_else(default_reward),
-    })
-}
-
-/// Whether the TOML file at `path` sets `reward.rule`.
-fn sets_rule(path: &Path) -> bool {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
-        .is_some_and(|t| {
-            t.get("reward")
-                .and_then(toml::Value::as_table)
-                .is_some_and(|r| r.contains_key("rule"))
-        })
+    Ok(file.into_config(dataset.to_path_buf()))
 }
 
 /// The effective configuration of a run from the flags, `--config` and (with `--resume`)
@@ -197,26 +118,22 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(RunConfig, bool)
                 out.display()
             );
         }
-        (Some(read_toml(&run_config)?), true)
+        (run_config::read(&run_config, Section::Train)?, true)
     } else {
-        let given = args.config.as_deref().is_some_and(sets_rule);
-        (args.config.as_deref().map(read_toml).transpose()?, given)
+        let file = match &args.config {
+            Some(path) => run_config::read(path, Section::Train)?,
+            None => ConfigFile::default(),
+        };
+        let given = file.sets_rule;
+        (file, given)
     };
     let rule_given = rule_given || args.reward_rule.is_some();
-    let (file_dataset, train, reward) = match file {
-        Some(f) => (f.dataset, f.train, f.reward),
-        None => (None, None, None),
-    };
-    let dataset = match (&args.dataset, file_dataset) {
+    let dataset = match (&args.dataset, &file.dataset) {
         (Some(d), _) => d.clone(),
-        (None, Some(d)) => d,
+        (None, Some(d)) => d.clone(),
         (None, None) => PathBuf::from(DEFAULT_DATASET),
     };
-    let mut config = RunConfig {
-        dataset,
-        train: train.unwrap_or_default(),
-        reward: reward.unwrap_or_else(default_reward),
-    };
+    let mut config = file.into_config(dataset);
     if let Some(n) = args.iterations {
         config.train.iterations = n;
     }
@@ -281,7 +198,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracing::info!(note = %a.note, "configuration adjusted");
         text.push_str(&format!("# {}\n", a.note));
     }
-    text.push_str(&toml::to_string(&config).context("encoding config.toml")?);
+    text.push_str(&config.to_toml());
     foundobj_core::atomic::write_atomic_bytes(&run_config, text.as_bytes())?;
     if args.single_process {
         single::run(&args, &out, &config, dataset)

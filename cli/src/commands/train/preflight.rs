@@ -13,8 +13,8 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use foundobj_core::dataset::Dataset;
-use foundobj_learner::train::training_scenes;
-use reward_server::scoring::RewardRule;
+use foundobj_scoring::RewardRule;
+use foundobj_training::train::training_scenes;
 
 use super::RunConfig;
 

@@ -32,8 +32,9 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::{Args, RunConfig, Transport};
-use foundobj_learner::server::EXIT_RUN_FAILED;
-use reward_server::scoring::RewardRule;
+use crate::commands::bench::sibling;
+use foundobj_process::EXIT_RUN_FAILED;
+use foundobj_scoring::RewardRule;
 
 /// One supervised child.
 struct Proc {
@@ -72,20 +73,6 @@ fn kill_children() {
     for &pid in children().iter() {
         let _ = nix::sys::signal::killpg(Pid::from_raw(pid), Signal::SIGKILL);
     }
-}
-
-/// The binary `name` beside this executable.
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating the foundobj executable")?;
-    let path = exe.with_file_name(name);
-    if !path.is_file() {
-        bail!(
-            "{} not found beside {} (build every binary: `cargo build --release -p foundobj`)",
-            path.display(),
-            exe.display()
-        );
-    }
-    Ok(path)
 }
 
 impl Proc {
@@ -347,7 +334,7 @@ fn plan_processes(
     let tag = format!("foundobj-{}", std::process::id());
     let dataset = config.dataset.display().to_string();
     // The children log as this process does (`foundobj --log-format`).
-    let log_format = foundobj::process::log_format().as_str();
+    let log_format = foundobj_process::log_format().as_str();
     let reward_toml = out.join("reward.toml");
     std::fs::write(&reward_toml, toml::to_string(&config.reward)?)
         .with_context(|| format!("writing {}", reward_toml.display()))?;
@@ -442,7 +429,7 @@ fn start_processes(
                     "--threads".into(),
                     threads.clone(),
                     "--log-format".into(),
-                    foundobj::process::log_format().as_str().into(),
+                    foundobj_process::log_format().as_str().into(),
                 ],
                 logs,
             )
@@ -621,7 +608,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     }
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let stop = foundobj::process::stop_on_signals_then(kill_children)?;
+    let stop = foundobj_process::stop_on_signals_then(kill_children)?;
     let start = Instant::now();
     let mut procs = start_processes(args, out, config, &logs)?;
     eprintln!(

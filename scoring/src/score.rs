@@ -1,0 +1,574 @@
+//! The scoring core shared by both transports and by in-process callers: eligibility gates
+//! (REFERENCE §3.1), the geometric centre-field path (§3.4), the semantic cut-cost path with
+//! per-scene cost banks (§4), and their combination (§4.4).
+//!
+//! [`ScoringCore`] is synchronous and thread-safe (`&self` everywhere). Candidates of one call
+//! are scored in order; bank updates of one scene are atomic (judge and record under the scene's
+//! lock), so any interleaving of concurrent calls leaves a bank some sequential order would
+//! have left.
+//!
+//! Decisions beyond the reference:
+//! * Only possible superpoints (REFERENCE §2.2) count for the gates, as the reference restricts
+//!   every mask to them; a candidate may still name impossible ones.
+//! * The bank is updated as candidates are scored (official variant: a successful semantic
+//!   candidate is recorded with the reference's pseudo-label score, `10·(1−cost)·s3d` when both
+//!   rewards fired, `1−cost` otherwise), not once per training iteration.
+//! * A rule that needs a path the core cannot run is refused when the core is built, never
+//!   silently degraded: the geometric path needs a centre field ([`ScoringCore::with_center_field`]), and a candidate of a scene
+//!   without features is refused (`InvalidArgument`) when the rule needs the semantic path.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Mutex, RwLock};
+
+use foundobj_core::Scene;
+use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
+use foundobj_models::center_field::CenterField;
+use serde::{Deserialize, Serialize};
+
+use crate::config::ScoringConfig;
+use crate::eligibility::{self, Eligibility};
+use crate::error::{Error, Result};
+use crate::scene_state::{LoadedScene, SceneInfo, SceneSource};
+use crate::verdict::pseudo_score;
+
+/// One object candidate: superpoint ids of a loaded scene.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Scene id.
+    pub scene: String,
+    /// Superpoint ids: non-empty, distinct, in `0..K`.
+    pub superpoints: Vec<u32>,
+}
+
+/// Evidence of the geometric path.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GeometricEvidence {
+    /// Whether the geometric reward fired.
+    pub pass: bool,
+    /// Fraction of points in the dominant cluster (0 unless exactly one cluster).
+    pub dominant_fraction: f32,
+    /// Non-noise clusters of the shifted points.
+    pub clusters: u32,
+    /// Points the centre field saw.
+    pub points: u32,
+    /// Why the network did not run, when it did not (the candidate then fails the path).
+    pub skipped: Option<String>,
+    /// Fraction of the moved points in the largest cluster (what `verify.min_moved_share`
+    /// bounds; 0 when no cluster formed or the network did not run).
+    #[serde(default)]
+    pub moved_share: f32,
+}
+
+/// Evidence of the semantic path.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SemanticEvidence {
+    /// Whether the semantic reward fired.
+    pub pass: bool,
+    /// Cut cost (1.0 when degenerate).
+    pub cost: f64,
+    /// The bank's bar it was compared with.
+    pub threshold: f64,
+    /// 1-based position of the candidate in the bank after scoring; `None` = not stored.
+    pub bank_rank: Option<usize>,
+    /// Masks in the bank after scoring.
+    pub bank_len: usize,
+    /// The region has no affinity edge (undefined cost; never passes).
+    pub degenerate: bool,
+    /// Whether the cost passes the default threshold, the bar of an empty bank (both
+    /// variants): a verdict on the region that does not depend on the bank's state.
+    pub pass_at_default: bool,
+}
+
+/// Why a candidate got its reward.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evidence {
+    /// The gates.
+    pub eligibility: Eligibility,
+    /// `None` when the geometric path did not run (ineligible, or not in the rule).
+    pub geometric: Option<GeometricEvidence>,
+    /// `None` when the semantic path did not run (ineligible, or not in the rule).
+    pub semantic: Option<SemanticEvidence>,
+}
+
+/// The score of one candidate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScoreResult {
+    /// `success_reward` or `failure_reward`.
+    pub reward: f32,
+    /// Whether the rule accepted the candidate.
+    pub success: bool,
+    /// Whether the rule would accept it with the semantic test at the default threshold
+    /// ([`SemanticEvidence::pass_at_default`]); learning curves use it because it does not
+    /// tighten as the banks fill.
+    pub success_at_default: bool,
+    /// Why.
+    pub evidence: Evidence,
+}
+
+/// The scoring core (see the module documentation).
+pub struct ScoringCore {
+    config: ScoringConfig,
+    /// The centre field (libtorch tensors are `Send` but not `Sync`: one forward at a time).
+    center_field: Option<Mutex<CenterField>>,
+    scenes: RwLock<HashMap<String, Arc<LoadedScene>>>,
+    /// Bank snapshots of scenes not loaded yet; applied when the scene loads.
+    pending_banks: Mutex<BTreeMap<String, BankSnapshot>>,
+}
+
+impl std::fmt::Debug for ScoringCore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ScoringCore")
+            .field("config", &self.config)
+            .field("center_field", &self.center_field.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl ScoringCore {
+    /// A core with a centre field for the geometric path (any rule).
+    pub fn with_center_field(config: ScoringConfig, center_field: CenterField) -> Result<Self> {
+        config.validate()?;
+        Ok(ScoringCore {
+            config,
+            center_field: Some(Mutex::new(center_field)),
+            scenes: RwLock::new(HashMap::new()),
+            pending_banks: Mutex::new(BTreeMap::new()),
+        })
+    }
+
+    /// A core without a centre field. Errors if `config` is invalid or its rule needs the
+    /// geometric path.
+    pub fn new(config: ScoringConfig) -> Result<Self> {
+        config.validate()?;
+        if config.rule.uses_geometric() {
+            return Err(Error::FailedPrecondition(format!(
+                "reward rule {:?} needs the geometric path, which needs a centre field \
+                 (reward-server --center-field CKPT), or use the semantic-only rule",
+                config.rule
+            )));
+        }
+        Ok(ScoringCore {
+            config,
+            center_field: None,
+            scenes: RwLock::new(HashMap::new()),
+            pending_banks: Mutex::new(BTreeMap::new()),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ScoringConfig {
+        &self.config
+    }
+
+    fn scenes_read(&self) -> std::sync::RwLockReadGuard<'_, HashMap<String, Arc<LoadedScene>>> {
+        self.scenes.read().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn scene(&self, id: &str) -> Result<Arc<LoadedScene>> {
+        self.scenes_read()
+            .get(id)
+            .cloned()
+            .ok_or_else(|| Error::scene_not_loaded(id))
+    }
+
+    /// Loads (or replaces) a scene under `id` with an empty bank — or the bank of a restored
+    /// snapshot for that id, if one is pending. Errors name the invalid array.
+    pub fn load_scene(&self, id: &str, scene: Scene) -> Result<SceneInfo> {
+        self.load_scene_from(id, scene, SceneSource::Memory)
+    }
+
+    /// [`ScoringCore::load_scene`], recording where the scene came from.
+    pub fn load_scene_from(
+        &self,
+        id: &str,
+        mut scene: Scene,
+        source: SceneSource,
+    ) -> Result<SceneInfo> {
+        if id.is_empty() {
+            return Err(Error::invalid("scene id is empty"));
+        }
+        scene.name = id.to_string();
+        let loaded = LoadedScene::build(&scene, &self.config, source)?;
+        let pending = self
+            .pending_banks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(id);
+        if let Some(snapshot) = pending {
+            loaded.bank.restore(snapshot)?;
+        }
+        let info = loaded.info();
+        self.scenes
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id.to_string(), Arc::new(loaded));
+        Ok(info)
+    }
+
+    /// Whether `id` is loaded.
+    pub fn is_loaded(&self, id: &str) -> bool {
+        self.scenes_read().contains_key(id)
+    }
+
+    /// How many scenes are loaded.
+    pub fn num_loaded(&self) -> usize {
+        self.scenes_read().len()
+    }
+
+    /// Unloads `id` unless a request is using it now, keeping its bank as a pending snapshot
+    /// that is restored when the scene is loaded again (and that [`ScoringCore::snapshot_banks`]
+    /// still includes). Returns whether the scene was unloaded.
+    pub fn unload_scene(&self, id: &str) -> bool {
+        let mut scenes = self.scenes.write().unwrap_or_else(|e| e.into_inner());
+        // Requests clone the scene's Arc under the read lock: with the write lock held, a
+        // count of one means nobody is scoring against it.
+        if scenes.get(id).is_none_or(|s| Arc::strong_count(s) > 1) {
+            return false;
+        }
+        let scene = scenes.remove(id).expect("checked above");
+        let snapshot = {
+            let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
+            scene.bank.snapshot()
+        };
+        self.pending_banks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id.to_string(), snapshot);
+        true
+    }
+
+    /// Summaries of every loaded scene, by id.
+    pub fn scenes(&self) -> Vec<SceneInfo> {
+        let mut v: Vec<SceneInfo> = self.scenes_read().values().map(|s| s.info()).collect();
+        v.sort_by(|a, b| a.scene_id.cmp(&b.scene_id));
+        v
+    }
+
+    /// Summary of one loaded scene.
+    pub fn scene_info(&self, id: &str) -> Result<SceneInfo> {
+        Ok(self.scene(id)?.info())
+    }
+
+    /// Checks candidates without scoring them (no side effects): scene loaded, non-empty,
+    /// distinct ids in range, within `max_candidate_superpoints`, features present when the
+    /// rule needs the semantic path. The error names the candidate's index.
+    pub fn check(&self, candidates: &[Candidate]) -> Result<()> {
+        for (i, c) in candidates.iter().enumerate() {
+            let scene = self.scene(&c.scene)?;
+            self.check_one(&scene, c)
+                .map_err(|e| prefix(e, &format!("candidate {i}")))?;
+        }
+        Ok(())
+    }
+
+    fn check_one(&self, scene: &LoadedScene, c: &Candidate) -> Result<()> {
+        if c.superpoints.is_empty() {
+            return Err(Error::invalid(format!(
+                "no superpoints (scene {:?})",
+                c.scene
+            )));
+        }
+        if c.superpoints.len() > self.config.max_candidate_superpoints {
+            return Err(Error::invalid(format!(
+                "{} superpoints exceed the limit of {} per candidate",
+                c.superpoints.len(),
+                self.config.max_candidate_superpoints
+            )));
+        }
+        let k = scene.num_superpoints();
+        let mut seen = vec![false; k];
+        for &s in &c.superpoints {
+            let Some(slot) = seen.get_mut(s as usize) else {
+                return Err(Error::invalid(format!(
+                    "superpoint id {s} is out of range 0..{k} of scene {:?}",
+                    c.scene
+                )));
+            };
+            if std::mem::replace(slot, true) {
+                return Err(Error::invalid(format!(
+                    "superpoint id {s} appears more than once"
+                )));
+            }
+        }
+        if self.config.rule.uses_semantic() && scene.graph.is_none() {
+            return Err(Error::invalid(format!(
+                "scene {:?} has no semantic features, and the {:?} rule needs the semantic reward",
+                c.scene, self.config.rule
+            )));
+        }
+        Ok(())
+    }
+
+    /// Scores candidates in order; each gets its own result (an invalid candidate gets the
+    /// error [`ScoringCore::check`] would give and changes nothing). The geometric path runs
+    /// on all eligible candidates of the call in one batched verification.
+    pub fn score(&self, candidates: &[Candidate]) -> Vec<Result<ScoreResult>> {
+        let prepared: Vec<Result<(Arc<LoadedScene>, Eligibility)>> = candidates
+            .iter()
+            .map(|c| {
+                let scene = self.scene(&c.scene)?;
+                self.check_one(&scene, c)?;
+                let e = eligibility::check(&scene, &c.superpoints, &self.config.eligibility);
+                Ok((scene, e))
+            })
+            .collect();
+        let geometric = self.geometric(candidates, &prepared);
+        prepared
+            .into_iter()
+            .zip(geometric)
+            .zip(candidates)
+            .map(|((p, g), c)| {
+                let (scene, eligibility) = p?;
+                self.finish(&scene, c, eligibility, g?)
+            })
+            .collect()
+    }
+
+    /// The geometric path for every prepared candidate (`None` = did not run).
+    fn geometric(
+        &self,
+        candidates: &[Candidate],
+        prepared: &[Result<(Arc<LoadedScene>, Eligibility)>],
+    ) -> Vec<Result<Option<GeometricEvidence>>> {
+        let mut out: Vec<Result<Option<GeometricEvidence>>> =
+            prepared.iter().map(|_| Ok(None)).collect();
+        let Some(cf) = self.center_field.as_ref() else {
+            return out;
+        };
+        if !self.config.rule.uses_geometric() {
+            return out;
+        }
+        let mut run = Vec::new();
+        let mut points = Vec::new();
+        for (i, p) in prepared.iter().enumerate() {
+            let Ok((scene, e)) = p else { continue };
+            if !e.eligible {
+                continue;
+            }
+            if !e.center_field_eligible {
+                out[i] = Ok(Some(GeometricEvidence {
+                    pass: false,
+                    dominant_fraction: 0.0,
+                    clusters: 0,
+                    points: e.voxels,
+                    skipped: Some(format!(
+                        "{} voxels: the centre field takes fewer than {}",
+                        e.voxels, self.config.eligibility.center_field_max_voxels_exclusive
+                    )),
+                    moved_share: 0.0,
+                }));
+                continue;
+            }
+            run.push(i);
+            points.push(eligibility::voxel_points(
+                scene,
+                &candidates[i].superpoints,
+                &self.config.eligibility,
+            ));
+        }
+        if run.is_empty() {
+            return out;
+        }
+        let sets: Vec<&[[f32; 3]]> = points.iter().map(Vec::as_slice).collect();
+        let verified = cf
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .verify_batch_with(&sets, &self.config.verify);
+        match verified {
+            Ok(vs) => {
+                for (&i, v) in run.iter().zip(vs) {
+                    out[i] = Ok(Some(GeometricEvidence {
+                        pass: v.pass,
+                        dominant_fraction: v.fraction,
+                        clusters: v.clusters as u32,
+                        points: v.points as u32,
+                        skipped: None,
+                        moved_share: v.moved_share,
+                    }));
+                }
+            }
+            Err(e) => {
+                for &i in &run {
+                    out[i] = Err(Error::Internal(format!("centre field: {e}")));
+                }
+            }
+        }
+        out
+    }
+
+    fn finish(
+        &self,
+        scene: &LoadedScene,
+        c: &Candidate,
+        eligibility: Eligibility,
+        geometric: Option<GeometricEvidence>,
+    ) -> Result<ScoreResult> {
+        let semantic = if eligibility.eligible && self.config.rule.uses_semantic() {
+            let g = geometric.as_ref().map(|g| (g.pass, g.dominant_fraction));
+            Some(self.semantic(scene, &c.superpoints, g)?)
+        } else {
+            None
+        };
+        let success = self.config.rule.combine(
+            geometric.as_ref().map(|g| g.pass),
+            semantic.as_ref().map(|s| s.pass),
+        );
+        let success_at_default = self.config.rule.combine(
+            geometric.as_ref().map(|g| g.pass),
+            semantic.as_ref().map(|s| s.pass_at_default),
+        );
+        Ok(ScoreResult {
+            reward: if success {
+                self.config.success_reward
+            } else {
+                self.config.failure_reward
+            },
+            success,
+            success_at_default,
+            evidence: Evidence {
+                eligibility,
+                geometric,
+                semantic,
+            },
+        })
+    }
+
+    /// The semantic path: judge against the bank and, when the candidate succeeds, record it,
+    /// all under the scene's lock. `geometric` is the geometric verdict and dominant fraction
+    /// when that path ran (it decides success under AND and the pseudo-label score).
+    fn semantic(
+        &self,
+        scene: &LoadedScene,
+        superpoints: &[u32],
+        geometric: Option<(bool, f32)>,
+    ) -> Result<SemanticEvidence> {
+        let graph = scene
+            .graph
+            .as_ref()
+            .ok_or_else(|| Error::Internal("semantic path on a scene without features".into()))?;
+        let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
+        let verdict = scene.bank.judge(graph, superpoints)?;
+        let success = self
+            .config
+            .rule
+            .combine(geometric.map(|g| g.0), Some(verdict.ok));
+        if self.config.update_banks
+            && success
+            && verdict.ok
+            && self.config.cut_cost.variant == CutCostVariant::Official
+        {
+            let s3d = geometric.and_then(|(pass, s3d)| pass.then_some(f64::from(s3d)));
+            let score = pseudo_score(Some(verdict.cost), s3d)
+                .expect("the semantic test passed, so there is a score");
+            scene.bank.record(graph, superpoints, score)?;
+        }
+        let mut region = superpoints.to_vec();
+        region.sort_unstable();
+        let entries = scene.bank.entries();
+        let bank_rank = entries
+            .iter()
+            .position(|e| e.region == region)
+            .map(|i| i + 1);
+        Ok(SemanticEvidence {
+            pass: verdict.ok,
+            cost: verdict.cost,
+            threshold: verdict.threshold,
+            bank_rank,
+            bank_len: entries.len(),
+            degenerate: verdict.degenerate,
+            pass_at_default: !verdict.degenerate
+                && verdict.cost <= self.config.cut_cost.default_threshold,
+        })
+    }
+
+    /// A copy of a scene's bank.
+    pub fn bank(&self, id: &str) -> Result<BankSnapshot> {
+        Ok(self.scene(id)?.bank.snapshot())
+    }
+
+    /// The bar a candidate of scene `id` is compared with now. Errors for a scene without
+    /// features.
+    pub fn bank_threshold(&self, id: &str) -> Result<f64> {
+        let scene = self.scene(id)?;
+        let graph = scene.graph.as_ref().ok_or_else(|| {
+            Error::invalid(format!(
+                "scene {id:?} has no semantic features, hence no bank threshold"
+            ))
+        })?;
+        Ok(scene.bank.threshold(graph)?)
+    }
+
+    /// Empties the bank of `id`, or of every loaded scene (and drops pending snapshots) when
+    /// `id` is `None`; returns how many banks were emptied.
+    pub fn reset_bank(&self, id: Option<&str>) -> Result<usize> {
+        match id {
+            Some(id) => {
+                let scene = self.scene(id)?;
+                let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
+                scene.bank.reset();
+                Ok(1)
+            }
+            None => {
+                self.pending_banks
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .clear();
+                let scenes = self.scenes_read();
+                for scene in scenes.values() {
+                    let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
+                    scene.bank.reset();
+                }
+                Ok(scenes.len())
+            }
+        }
+    }
+
+    /// Every bank (loaded scenes and snapshots still pending), by scene id.
+    pub fn snapshot_banks(&self) -> BTreeMap<String, BankSnapshot> {
+        let mut all = self
+            .pending_banks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        for (id, scene) in self.scenes_read().iter() {
+            all.insert(id.clone(), scene.bank.snapshot());
+        }
+        all
+    }
+
+    /// Restores banks: loaded scenes get theirs now, the others when they load. Errors (nothing
+    /// restored for that scene) when a snapshot does not fit the configured bank.
+    pub fn restore_banks(&self, banks: BTreeMap<String, BankSnapshot>) -> Result<()> {
+        for (id, snapshot) in banks {
+            if snapshot.config.variant != self.config.cut_cost.variant
+                || snapshot.config.bank_size != self.config.cut_cost.bank_size
+            {
+                return Err(Error::invalid(format!(
+                    "bank snapshot of scene {id:?} is {:?} with size {}, the server is {:?} with {}",
+                    snapshot.config.variant,
+                    snapshot.config.bank_size,
+                    self.config.cut_cost.variant,
+                    self.config.cut_cost.bank_size
+                )));
+            }
+            match self.scenes_read().get(&id) {
+                Some(scene) => scene.bank.restore(snapshot)?,
+                None => {
+                    self.pending_banks
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .insert(id, snapshot);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Prefixes an error's message with `what` (keeps the variant).
+fn prefix(e: Error, what: &str) -> Error {
+    match e {
+        Error::InvalidArgument(m) => Error::InvalidArgument(format!("{what}: {m}")),
+        other => other,
+    }
+}

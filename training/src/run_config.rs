@@ -1,0 +1,233 @@
+//! A run's configuration, `config.toml`: the dataset, the training loop's `[train]` section
+//! and the reward scoring core's `[reward]` section. One type ([`RunConfig`]) and one reader
+//! ([`read`]) for every process that takes it: `foundobj train`, the learner, the reward
+//! server, `export`, `segment` and `config show|check`.
+//!
+//! A file may leave anything out (its defaults fill in, [`ConfigFile`]); a file of bare
+//! `[train]` or `[reward]` fields at top level (what `learner --config` and `reward-server
+//! --config` took before there was one file) still reads, as the section its reader names.
+
+use std::path::{Path, PathBuf};
+
+use foundobj_scoring::{RewardRule, ScoringConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::train::{RunDir, TrainConfig};
+
+/// Why a configuration file cannot be used. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("reading {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not TOML, or not a configuration (an unknown key, a wrong type, …).
+    #[error("{path}: invalid configuration: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, and where.
+        message: String,
+    },
+    /// The file parses but a value is out of range.
+    #[error("{path}: {message}")]
+    Value {
+        /// The file.
+        path: PathBuf,
+        /// Which value, and why.
+        message: String,
+    },
+}
+
+/// The run's config.toml, every default filled in.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The dataset folder.
+    pub dataset: PathBuf,
+    /// The training loop.
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// The reward scoring core.
+    #[serde(default = "default_reward")]
+    pub reward: ScoringConfig,
+}
+
+impl RunConfig {
+    /// Reads the config.toml of the run folder `run` (what `export` and `segment` start from).
+    pub fn read(run: &RunDir) -> Result<Self, ConfigError> {
+        let path = run.config();
+        if !path.is_file() {
+            return Err(ConfigError::Io {
+                path: path.clone(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    format!("is {} a run written by foundobj train?", run.root.display()),
+                ),
+            });
+        }
+        let file = read(&path, Section::Train)?;
+        let dataset = file.dataset.clone().ok_or_else(|| ConfigError::Invalid {
+            path: path.clone(),
+            message: "missing field `dataset`".into(),
+        })?;
+        Ok(file.into_config(dataset))
+    }
+
+    /// The configuration as TOML (what a run's config.toml holds).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a run configuration encodes as TOML")
+    }
+
+    /// Checks every value (the training loop's and the scoring core's own checks).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.train.validate().map_err(|e| e.to_string())?;
+        self.reward.validate().map_err(|e| e.to_string())
+    }
+}
+
+/// The `[reward]` section's default: the reference's scoring with the semantic-only rule (the
+/// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
+pub fn default_reward() -> ScoringConfig {
+    ScoringConfig {
+        rule: RewardRule::SemanticOnly,
+        ..ScoringConfig::default()
+    }
+}
+
+/// A configuration file as written: every part optional.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigFile {
+    /// The dataset folder.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<PathBuf>,
+    /// The `[train]` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub train: Option<TrainConfig>,
+    /// The `[reward]` section.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reward: Option<ScoringConfig>,
+    /// Whether the file sets `reward.rule` itself (rather than leaving it to the default).
+    #[serde(skip)]
+    pub sets_rule: bool,
+}
+
+impl ConfigFile {
+    /// The configuration over `dataset` this file describes, defaults for what it leaves out.
+    pub fn into_config(self, dataset: PathBuf) -> RunConfig {
+        RunConfig {
+            dataset,
+            train: self.train.unwrap_or_default(),
+            reward: self.reward.unwrap_or_else(default_reward),
+        }
+    }
+}
+
+/// Which section a file of bare fields (no `dataset`, `[train]` or `[reward]`) holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Section {
+    /// `TrainConfig` fields (the learner's `--config`).
+    Train,
+    /// `ScoringConfig` fields (the reward server's `--config`).
+    Reward,
+}
+
+/// Reads the configuration file at `path`: a run's config.toml (any of `dataset`, `[train]`,
+/// `[reward]`), or bare fields of `bare`'s section.
+pub fn read(path: &Path, bare: Section) -> Result<ConfigFile, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&text, bare).map_err(|message| ConfigError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// [`read`] of a text.
+pub fn parse(text: &str, bare: Section) -> std::result::Result<ConfigFile, String> {
+    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let sectioned = ["dataset", "train", "reward"]
+        .iter()
+        .any(|k| table.contains_key(*k));
+    let rule_in = |t: Option<&toml::Value>| {
+        t.and_then(toml::Value::as_table)
+            .is_some_and(|r| r.contains_key("rule"))
+    };
+    if sectioned || table.is_empty() {
+        let mut file: ConfigFile = toml::from_str(text).map_err(|e| e.to_string())?;
+        file.sets_rule = rule_in(table.get("reward"));
+        return Ok(file);
+    }
+    Ok(match bare {
+        Section::Train => ConfigFile {
+            train: Some(toml::from_str(text).map_err(|e| e.to_string())?),
+            ..ConfigFile::default()
+        },
+        Section::Reward => ConfigFile {
+            reward: Some(toml::from_str(text).map_err(|e| e.to_string())?),
+            sets_rule: table.contains_key("rule"),
+            ..ConfigFile::default()
+        },
+    })
+}
+
+/// [`read`], then every value checked ([`RunConfig::validate`]): what `foundobj config check`
+/// runs. The dataset may be absent (the file is then checked with a placeholder).
+pub fn check(path: &Path, bare: Section) -> Result<RunConfig, ConfigError> {
+    let file = read(path, bare)?;
+    let dataset = file.dataset.clone().unwrap_or_default();
+    let config = file.into_config(dataset);
+    config.validate().map_err(|message| ConfigError::Value {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    Ok(config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sections_bare_fields_and_the_rule_flag() {
+        let f = parse("dataset = \"d\"\n[reward]\nrule = \"or\"\n", Section::Train).unwrap();
+        assert_eq!(f.dataset.as_deref(), Some(Path::new("d")));
+        assert!(f.sets_rule);
+        assert_eq!(f.reward.unwrap().rule, RewardRule::Or);
+        let f = parse("[train]\nseed = 3\n", Section::Reward).unwrap();
+        assert!(!f.sets_rule);
+        assert_eq!(f.train.unwrap().seed, 3);
+        let f = parse("seed = 4\n", Section::Train).unwrap();
+        assert_eq!(f.train.unwrap().seed, 4);
+        let f = parse("rule = \"and\"\n", Section::Reward).unwrap();
+        assert!(f.sets_rule);
+        assert_eq!(f.reward.unwrap().rule, RewardRule::And);
+        let c = parse("", Section::Train)
+            .unwrap()
+            .into_config(PathBuf::from("x"));
+        assert_eq!(c.reward.rule, RewardRule::SemanticOnly);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = parse("[train]\nsede = 3\n", Section::Train).unwrap_err();
+        assert!(e.contains("sede"), "{e}");
+        let e = parse("bogus = 1\n", Section::Reward).unwrap_err();
+        assert!(e.contains("bogus"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, "[train]\nscenes_per_batch = 0\n").unwrap();
+        let e = check(&path, Section::Train).unwrap_err().to_string();
+        assert!(
+            e.contains("c.toml") && e.contains("scenes_per_batch"),
+            "{e}"
+        );
+    }
+}

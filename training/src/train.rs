@@ -1,0 +1,310 @@
+//! The training configuration, the run folder (DESIGN §6), and the single-process run: the
+//! learner's iterations ([`crate::iteration`]) with their rollout tasks run in this process
+//! against an in-process reward scorer.
+//!
+//! Policy lag is the same as in the distributed run: the tasks of iteration `i + L`
+//! (`L = max_policy_lag`) are planned and rolled out before the update of iteration `i`, with
+//! the policy and backbone of that moment, so that a distributed run with one actor draws and
+//! scores exactly what this loop does.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use foundobj_agent::augment::AugmentConfig;
+use foundobj_agent::rollout::{Sampled, run_task};
+use foundobj_agent::{PrepareConfig, RolloutConfig};
+use foundobj_core::dataset::Dataset;
+use foundobj_core::eval::EvalResult;
+use foundobj_core::ncut::NcutConfig;
+use foundobj_models::backbone::BackboneConfig;
+use foundobj_models::device::DeviceSpec;
+use foundobj_models::policy::PolicyConfig;
+use foundobj_scoring::RewardScorer;
+use serde::{Deserialize, Serialize};
+
+use crate::auxiliary::AuxConfig;
+use crate::error::{Result, TrainingError};
+use crate::iteration::{Learner, Plan};
+use crate::metrics::MetricsLog;
+use crate::ppo::PpoConfig;
+use crate::pseudo::{PseudoConfig, PseudoStore};
+
+/// Everything a training run is configured with; defaults are the reference's where it has
+/// one. Serialised as the run's `config.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Seed of every random draw (0).
+    pub seed: u64,
+    /// Training iterations (1000).
+    pub iterations: u64,
+    /// Scenes per iteration (5).
+    pub scenes_per_batch: usize,
+    /// Train on this split of the dataset; empty = every scene (the default: pseudo labels
+    /// are made for every scene the run is given).
+    pub split: String,
+    /// Save a checkpoint every this many iterations (10; the final one is always saved).
+    pub checkpoint_every: u64,
+    /// Evaluate the pseudo masks against `gt/` after iteration 1, every this many iterations
+    /// and at the end (0 = only at the end). Evaluation never feeds back into training.
+    pub eval_every: u64,
+    /// Stop after this much training time, seconds (0 = no limit; `iterations` still caps).
+    pub max_seconds: f64,
+    /// libtorch intra-op threads (0 = libtorch's default).
+    pub threads: usize,
+    /// How many iterations the rollouts may run ahead of the updates (1: the tasks of
+    /// iteration i + 1 are rolled out while iteration i is optimised, with the policy before
+    /// that update). 0 makes every rollout use the newest policy.
+    pub max_policy_lag: u64,
+    /// `cpu`, `cuda`, `cuda:N` or `auto`.
+    pub device: String,
+    /// Scene preparation and augmentation.
+    pub prepare: PrepareConfig,
+    /// Rollouts.
+    pub rollout: RolloutConfig,
+    /// Policy sizes.
+    pub policy: PolicyConfig,
+    /// Backbone sizes.
+    pub backbone: BackboneConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// Pseudo-label store rules.
+    pub pseudo: PseudoConfig,
+    /// NCut masks used for deduplication (REFERENCE §5).
+    pub ncut: NcutConfig,
+    /// Auxiliary pseudo-label loss on the backbone.
+    pub aux: AuxConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            seed: 0,
+            iterations: 1000,
+            scenes_per_batch: 5,
+            split: String::new(),
+            checkpoint_every: 10,
+            eval_every: 0,
+            max_seconds: 0.0,
+            threads: 0,
+            max_policy_lag: 1,
+            device: "cpu".into(),
+            prepare: PrepareConfig {
+                augment: AugmentConfig::default(),
+                ..PrepareConfig::default()
+            },
+            rollout: RolloutConfig::default(),
+            policy: PolicyConfig::default(),
+            backbone: BackboneConfig::default(),
+            ppo: PpoConfig::default(),
+            pseudo: PseudoConfig::default(),
+            ncut: NcutConfig::default(),
+            aux: AuxConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Applies `threads` to libtorch (when set) and resolves `device` on this machine.
+    pub fn compute_device(&self) -> Result<tch::Device> {
+        if self.threads > 0 {
+            tch::set_num_threads(self.threads as i32);
+        }
+        self.device
+            .parse::<DeviceSpec>()
+            .and_then(DeviceSpec::resolve)
+            .map_err(|e| TrainingError::Invalid(format!("device: {e}")))
+    }
+
+    /// Checks what the networks and the loop need.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(TrainingError::Invalid(format!("train config: {m}")));
+        if self.scenes_per_batch == 0 {
+            return bad("scenes_per_batch must be ≥ 1".into());
+        }
+        if self.backbone.dim != self.policy.dim {
+            return bad(format!(
+                "backbone.dim {} differs from policy.dim {}",
+                self.backbone.dim, self.policy.dim
+            ));
+        }
+        if self.policy.heads <= 0 || self.policy.dim % self.policy.heads != 0 {
+            return bad(format!(
+                "policy.dim {} is not divisible by policy.heads {}",
+                self.policy.dim, self.policy.heads
+            ));
+        }
+        if self.policy.seed_candidates <= 0 || self.policy.merge_neighbours <= 0 {
+            return bad("policy.seed_candidates and policy.merge_neighbours must be ≥ 1".into());
+        }
+        if self.rollout.max_steps == 0 {
+            return bad("rollout.max_steps must be ≥ 1".into());
+        }
+        if self.ppo.minibatch_size == 0 {
+            return bad("ppo.minibatch_size must be ≥ 1".into());
+        }
+        if self.aux.temperature.is_nan() || self.aux.temperature <= 0.0 {
+            return bad("aux.temperature must be > 0".into());
+        }
+        self.device
+            .parse::<DeviceSpec>()
+            .map_err(|e| TrainingError::Invalid(format!("train config: device: {e}")))?;
+        Ok(())
+    }
+}
+
+/// The reward scorer's state that must survive a restart (its cost banks), as opaque JSON.
+pub trait BankPersistence {
+    /// A snapshot of every bank.
+    fn snapshot(&self) -> Result<String>;
+    /// Restores a snapshot taken by [`BankPersistence::snapshot`].
+    fn restore(&self, snapshot: &str) -> Result<()>;
+}
+
+/// Pseudo-mask AP, agent ∪ NCut and agent only.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PseudoEval {
+    /// Scenes with ground truth that were evaluated.
+    pub scenes: usize,
+    /// Agent and NCut masks (the training targets).
+    pub pseudo: EvalResult,
+    /// The agent's masks only.
+    pub agent: EvalResult,
+}
+
+/// Paths of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// The folder.
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    /// `config.toml`.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+    /// `checkpoints/`.
+    pub fn checkpoints(&self) -> PathBuf {
+        self.root.join("checkpoints")
+    }
+    /// `pseudo/`.
+    pub fn pseudo(&self) -> PathBuf {
+        self.root.join("pseudo")
+    }
+    /// `metrics.csv`.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.csv")
+    }
+    /// `plots/`.
+    pub fn plots(&self) -> PathBuf {
+        self.root.join("plots")
+    }
+    /// `eval.json`.
+    pub fn eval(&self) -> PathBuf {
+        self.root.join("eval.json")
+    }
+}
+
+/// splitmix64 of `a` and `b`: independent seeds per iteration and scene.
+pub fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The scenes a run trains on: `split`, or every scene when it is empty.
+pub fn training_scenes(dataset: &Dataset, split: &str) -> Result<Vec<String>> {
+    Ok(if split.is_empty() {
+        dataset.scene_names()
+    } else {
+        dataset.split(split)?.to_vec()
+    })
+}
+
+/// The learner, its rollouts and the reward scorer in one process.
+pub struct Trainer<'a> {
+    learner: Learner<'a>,
+    scorer: &'a dyn RewardScorer,
+}
+
+impl<'a> Trainer<'a> {
+    /// Sets up a run in `run_dir` over `dataset`: a fresh one, or (with `resume`) the last
+    /// checkpoint of an existing one. `scorer` must know every training scene.
+    pub fn new(
+        dataset: Dataset,
+        run_dir: &Path,
+        config: TrainConfig,
+        scorer: &'a dyn RewardScorer,
+        banks: Option<&'a dyn BankPersistence>,
+        resume: bool,
+    ) -> Result<Self> {
+        let run = RunDir {
+            root: run_dir.to_path_buf(),
+        };
+        Ok(Trainer {
+            learner: Learner::new(dataset, run, config, banks, resume)?,
+            scorer,
+        })
+    }
+
+    /// Iterations completed.
+    pub fn iteration(&self) -> u64 {
+        self.learner.iteration()
+    }
+
+    /// The pseudo-label store.
+    pub fn store(&self) -> &PseudoStore {
+        self.learner.store()
+    }
+
+    /// The metrics so far.
+    pub fn metrics(&self) -> &MetricsLog {
+        self.learner.metrics()
+    }
+
+    /// Runs until `config.iterations` iterations are done, `config.max_seconds` of training
+    /// time have passed, or `stop` says so (checked between iterations), checkpointing,
+    /// evaluating and plotting as configured; a final checkpoint, evaluation (when GT exists)
+    /// and plots are written at the end.
+    pub fn run(&mut self, stop: &dyn Fn() -> bool) -> Result<Option<PseudoEval>> {
+        let mut queue: VecDeque<(Plan, Vec<Sampled>)> = VecDeque::new();
+        while !self.learner.done() && !stop() {
+            let config = self.learner.config();
+            let ahead =
+                (self.learner.iteration() + 1 + config.max_policy_lag).min(config.iterations);
+            while self.learner.planned() < ahead {
+                let plan = self.learner.plan()?;
+                let results = self.roll_out(&plan)?;
+                queue.push_back((plan, results));
+            }
+            let (plan, results) = queue
+                .pop_front()
+                .expect("the iteration after the last finished one is planned");
+            self.learner.finish(plan, results, None)?;
+            self.learner.after_iteration()?;
+        }
+        self.learner.conclude()
+    }
+
+    /// The plan's tasks, rolled out here in task order.
+    fn roll_out(&self, plan: &Plan) -> Result<Vec<Sampled>> {
+        let config = self.learner.config();
+        (0..plan.tasks.len())
+            .map(|i| {
+                let (prepared, features) = plan.task_scene(i);
+                let task = &plan.tasks[i];
+                Ok(run_task(
+                    self.learner.policy(),
+                    prepared,
+                    features,
+                    &task.anchors,
+                    task.seed,
+                    self.scorer,
+                    &config.rollout,
+                )?)
+            })
+            .collect()
+    }
+}
