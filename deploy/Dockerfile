@@ -38,7 +38,7 @@ RUN set -eu; \
     scripts/setup.sh
 COPY . .
 ARG CUDA=0
-ARG CUDA_FEATURES="foundobj/cuda reward-server/cuda foundobj-learner/cuda"
+ARG CUDA_FEATURES="foundobj/cuda reward-server/cuda learner/cuda actor/cuda"
 # Build, then stage the binaries and every libtorch library they load, at the same absolute
 # paths (one step, so that the cached target folder is read inside its mount).
 RUN --mount=type=cache,target=/usr/local/cargo/registry \

@@ -17,6 +17,14 @@ pub fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
     [r * 255.0, g * 255.0, b * 255.0]
 }
 
+/// The one instance palette (exported PLYs, the quality report's renderings): a distinct,
+/// saturated colour for instance `key` — an index or a label — with hues a golden-ratio step
+/// apart, so that neighbouring keys never look alike.
+pub fn instance_colour(key: u64) -> [u8; 3] {
+    let h = (key as f64 * 0.618_033_988_749_895).fract() as f32;
+    hsv(h, 0.75, 0.92).map(|x| x.round() as u8)
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -25,5 +33,16 @@ mod tests {
         assert_eq!(super::hsv(1.0 / 3.0, 1.0, 1.0)[1], 255.0);
         assert_eq!(super::hsv(1.0, 0.0, 0.5), [127.5, 127.5, 127.5]);
         assert_eq!(super::hsv(-1.0, 1.0, 1.0), super::hsv(0.0, 1.0, 1.0));
+        let c: Vec<[u8; 3]> = (0..8).map(super::instance_colour).collect();
+        for (i, a) in c.iter().enumerate() {
+            for b in &c[i + 1..] {
+                let d: i32 = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (*x as i32 - *y as i32).abs())
+                    .sum();
+                assert!(d > 30, "{a:?} and {b:?} look alike");
+            }
+        }
     }
 }

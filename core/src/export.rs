@@ -47,28 +47,12 @@ pub fn write_prediction_files(
         .map_err(|e| Error::io(&path, e))
 }
 
-/// A distinct, saturated colour for instance `i` (golden-angle hues).
-pub fn instance_colour(i: usize) -> [u8; 3] {
-    let h = (i as f32 * 137.507_77).rem_euclid(360.0) / 60.0;
-    let x = 1.0 - (h % 2.0 - 1.0).abs();
-    let (r, g, b) = match h as u32 {
-        0 => (1.0, x, 0.0),
-        1 => (x, 1.0, 0.0),
-        2 => (0.0, 1.0, x),
-        3 => (0.0, x, 1.0),
-        4 => (x, 0.0, 1.0),
-        _ => (1.0, 0.0, x),
-    };
-    let c = |v: f32| (55.0 + 200.0 * v) as u8;
-    [c(r), c(g), c(b)]
-}
-
 /// Writes `mesh` with every vertex coloured by its mask (later masks paint over earlier
 /// ones; vertices in no mask are grey), as binary PLY for MeshLab, CloudCompare or Open3D.
 pub fn write_coloured_ply(path: &Path, mesh: &Mesh, pred: &ScenePred) -> Result<()> {
     let mut colours = vec![[90u8, 90, 90]; mesh.len()];
     for (i, inst) in pred.instances.iter().enumerate() {
-        let c = instance_colour(i);
+        let c = crate::colour::instance_colour(i as u64);
         for &v in &inst.vertices {
             let slot = colours.get_mut(v as usize).ok_or_else(|| {
                 Error::invalid(format!(

@@ -26,7 +26,7 @@ struct Args {
     /// to serve both. A non-loopback address (e.g. `0.0.0.0:50052`) needs a token
     /// (--token-file or FOUNDOBJ_TOKEN).
     #[arg(long, required = true)]
-    listen: Vec<String>,
+    listen: Vec<foundobj_shm::Listen>,
     /// The reward server(s) actors should use unless they are given some (repeat for
     /// several; see `actor --help` for the address forms and the routing rule).
     #[arg(long)]

@@ -10,7 +10,6 @@ use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
 use pb::reward_service_server::{RewardService, RewardServiceServer};
 use prost::Message;
-use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status};
 
 use crate::handler::RewardHandler;
@@ -124,34 +123,20 @@ pub async fn serve(
         .max_message_bytes
         .saturating_mul(2)
         .saturating_add(1 << 20);
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<RewardServiceServer<GrpcService>>()
-        .await;
-    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(
-        &[
-            pb::FILE_DESCRIPTOR_SET,
-            tonic_health::pb::FILE_DESCRIPTOR_SET,
-        ],
-        &["foundobj.v1.RewardService", "grpc.health.v1.Health"],
-    )
-    .map_err(|e| Error::Internal(format!("reflection: {e}")))?;
     let service = RewardServiceServer::new(GrpcService::new(handler))
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit);
-    let guard = security.guard();
-    security
-        .server()?
-        .max_concurrent_streams(max_concurrent_streams)
-        .add_service(health_service)
-        .add_service(InterceptedService::new(reflection, guard.clone()))
-        .add_service(InterceptedService::new(reflection_v1alpha, guard.clone()))
-        .add_service(InterceptedService::new(service, guard))
-        .serve_with_incoming_shutdown(
-            // Small replies must not wait for Nagle's algorithm (40 ms with delayed ACKs).
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
-            shutdown,
-        )
-        .await
-        .map_err(|e| Error::Internal(format!("gRPC server: {e}")))
+    foundobj_security::serve(
+        &security,
+        service,
+        pb::FILE_DESCRIPTOR_SET,
+        listener,
+        Some(max_concurrent_streams),
+        shutdown,
+    )
+    .await
+    .map_err(|e| match e {
+        foundobj_security::ServeError::Security(e) => e.into(),
+        other => Error::Internal(other.to_string()),
+    })
 }

@@ -13,33 +13,9 @@ use crate::handler::RewardHandler;
 use crate::shm::{ShmConfig, ShmServer, start_server};
 use crate::{grpc, metrics};
 use foundobj_reward_client::error::{Error, Result};
-use foundobj_reward_client::shm::parse_address;
 use foundobj_scoring::snapshot;
 
-/// One listening address.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Listen {
-    /// gRPC on a TCP address (`127.0.0.1:PORT`, port 0 picks one).
-    Grpc(SocketAddr),
-    /// Shared memory, `shm://NAME`.
-    Shm(String),
-}
-
-impl std::str::FromStr for Listen {
-    type Err = Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        if let Some(name) = parse_address(s) {
-            return Ok(Listen::Shm(name.to_string()));
-        }
-        let bare = s.strip_prefix("http://").unwrap_or(s);
-        bare.parse().map(Listen::Grpc).map_err(|e| {
-            Error::invalid(format!(
-                "listen address {s:?}: expected IP:PORT (e.g. 127.0.0.1:50051) or shm://NAME ({e})"
-            ))
-        })
-    }
-}
+pub use foundobj_shm::Listen;
 
 /// How to run the server's transports and operations.
 #[derive(Clone, Debug)]

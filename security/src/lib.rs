@@ -9,6 +9,8 @@
 //!   token), TLS (rustls) and the per-connection concurrency limit of a tonic server.
 //! * [`client`]: [`client::ClientSecurity`]: endpoints (`http://`, `https://` with a CA) and
 //!   the interceptor that sends the token.
+//! * [`serve`]: the one gRPC server scaffold (a service behind the guard, health, reflection,
+//!   TCP_NODELAY).
 //! * [`args`]: the command-line flags both sides share.
 //! * `testing` (feature `test-support`): a CA and a server certificate made at run time.
 //!
@@ -23,6 +25,7 @@ pub mod error;
 pub mod guard;
 pub mod rate;
 pub mod reflection;
+pub mod serve;
 pub mod server;
 #[cfg(feature = "test-support")]
 pub mod testing;
@@ -32,5 +35,6 @@ pub use args::{ClientSecurityArgs, ServerSecurityArgs};
 pub use client::{AuthChannel, ClientAuth, ClientSecurity, error_chain};
 pub use error::{Result, SecurityError};
 pub use guard::Guard;
+pub use serve::{ServeError, serve};
 pub use server::{ServerSecurity, TlsIdentity};
 pub use token::{TOKEN_ENV, Token};

@@ -19,6 +19,7 @@
 mod client;
 mod config;
 mod error;
+mod listen;
 mod ports;
 mod server;
 
@@ -28,6 +29,7 @@ use std::pin::Pin;
 pub use client::ShmClient;
 pub use config::ShmConfig;
 pub use error::{Result, ShmError};
+pub use listen::{Listen, ListenError};
 pub use ports::RequestHeader;
 pub use server::ShmServer;
 

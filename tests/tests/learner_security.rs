@@ -23,7 +23,7 @@ fn token(text: &str) -> Option<Token> {
 struct Served {
     address: String,
     stop: tokio::sync::watch::Sender<bool>,
-    task: tokio::task::JoinHandle<Result<(), String>>,
+    task: tokio::task::JoinHandle<Result<(), foundobj_security::ServeError>>,
     _completions: std::sync::mpsc::Receiver<learner::server::service::Completed>,
 }
 
@@ -203,7 +203,10 @@ fn a_non_loopback_bind_without_a_token_is_refused_before_anything_loads() {
         dataset: "/nonexistent/dataset".into(),
         run: "/nonexistent/run".into(),
         config: Default::default(),
-        listen: vec!["shm://unused".into(), "0.0.0.0:0".into()],
+        listen: vec![
+            "shm://unused".parse().unwrap(),
+            "0.0.0.0:0".parse().unwrap(),
+        ],
         reward: String::new(),
         resume: false,
         task_deadline: Duration::from_secs(1),

@@ -14,7 +14,6 @@ pub mod service;
 pub mod tasks;
 
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
-use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,8 +25,8 @@ use foundobj_core::dataset::Dataset;
 use foundobj_proto::arrays::u32_bytes;
 use foundobj_proto::v1 as pb;
 use foundobj_security::ServerSecurity;
+use foundobj_shm::Listen;
 use serde::Serialize;
-use tonic::service::interceptor::InterceptedService;
 
 use crate::error::{LearnerError, Result};
 use foundobj_core::atomic::write_atomic_bytes;
@@ -45,8 +44,8 @@ pub struct ServeOptions {
     pub run: PathBuf,
     /// The training configuration.
     pub config: TrainConfig,
-    /// Where to listen: `HOST:PORT` (gRPC; port 0 picks one) or `shm://NAME`.
-    pub listen: Vec<String>,
+    /// Where to listen: gRPC (port 0 picks one) and/or shared memory.
+    pub listen: Vec<Listen>,
     /// The reward server address handed to actors that were not given one.
     pub reward: String,
     /// Continue from the run's last checkpoint.
@@ -138,39 +137,21 @@ pub async fn serve_grpc(
     listener: tokio::net::TcpListener,
     options: GrpcOptions,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), foundobj_security::ServeError> {
     use pb::learner_service_server::LearnerServiceServer;
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<LearnerServiceServer<GrpcLearner>>()
-        .await;
-    let (reflection, reflection_v1alpha) = foundobj_security::reflection::services(
-        &[
-            pb::FILE_DESCRIPTOR_SET,
-            tonic_health::pb::FILE_DESCRIPTOR_SET,
-        ],
-        &["foundobj.v1.LearnerService", "grpc.health.v1.Health"],
-    )
-    .map_err(|e| format!("reflection: {e}"))?;
     let limit = options.max_message_bytes;
     let service = LearnerServiceServer::new(GrpcLearner(state))
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit);
-    let guard = options.security.guard();
-    options
-        .security
-        .server()
-        .map_err(|e| e.to_string())?
-        .add_service(health_service)
-        .add_service(InterceptedService::new(reflection, guard.clone()))
-        .add_service(InterceptedService::new(reflection_v1alpha, guard.clone()))
-        .add_service(InterceptedService::new(service, guard))
-        .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
-            shutdown,
-        )
-        .await
-        .map_err(|e| format!("gRPC server: {e}"))
+    foundobj_security::serve(
+        &options.security,
+        service,
+        pb::FILE_DESCRIPTOR_SET,
+        listener,
+        None,
+        shutdown,
+    )
+    .await
 }
 
 fn transport(e: impl std::fmt::Display) -> LearnerError {
@@ -213,19 +194,15 @@ struct Arrivals {
 /// stdout for every transport once it serves.
 pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<PseudoEval>> {
     // Refuse a bad or unsafe address before the (slow) model loading.
-    let mut tcp = Vec::new();
-    for address in options.listen.iter().filter(|a| !a.starts_with("shm://")) {
-        let addr: SocketAddr = address
-            .parse()
-            .map_err(|e| LearnerError::Address(format!("--listen {address:?}: {e}")))?;
-        options
-            .grpc
-            .security
-            .check_listen(addr)
-            .map_err(|e| LearnerError::Address(e.to_string()))?;
-        tcp.push(addr);
+    for listen in &options.listen {
+        if let Listen::Grpc(addr) = listen {
+            options
+                .grpc
+                .security
+                .check_listen(*addr)
+                .map_err(|e| LearnerError::Address(e.to_string()))?;
+        }
     }
-    let mut tcp = tcp.into_iter();
     let dataset = Dataset::open(&options.dataset)?;
     let run = RunDir {
         root: options.run.clone(),
@@ -259,22 +236,24 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
     let mut servers = Vec::new();
     let mut shm_servers = Vec::new();
-    for address in &options.listen {
-        if let Some(name) = address.strip_prefix("shm://") {
-            let handler = Arc::new(ShmLearner(state.clone()));
-            let server = foundobj_shm::ShmServer::start(
-                name,
-                "learner",
-                handler,
-                runtime.handle().clone(),
-                foundobj_shm::ShmConfig::default(),
-            )
-            .map_err(transport)?;
-            println!("listening shm://{name}");
-            shm_servers.push(server);
-            continue;
-        }
-        let addr = tcp.next().expect("every TCP address was parsed above");
+    for listen in &options.listen {
+        let addr = match listen {
+            Listen::Grpc(addr) => *addr,
+            Listen::Shm(name) => {
+                let handler = Arc::new(ShmLearner(state.clone()));
+                let server = foundobj_shm::ShmServer::start(
+                    name,
+                    "learner",
+                    handler,
+                    runtime.handle().clone(),
+                    foundobj_shm::ShmConfig::default(),
+                )
+                .map_err(transport)?;
+                println!("listening shm://{name}");
+                shm_servers.push(server);
+                continue;
+            }
+        };
         let listener = runtime
             .block_on(tokio::net::TcpListener::bind(addr))
             .map_err(|e| LearnerError::Transport(format!("cannot listen on {addr}: {e}")))?;

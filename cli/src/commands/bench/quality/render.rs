@@ -40,11 +40,9 @@ pub fn gt_labels(gt: &[u32]) -> Vec<Option<u32>> {
         .collect()
 }
 
-/// A distinct, saturated colour for `label` (golden-ratio hue steps over a hash).
+/// The instance palette's colour for `label`.
 fn colour(label: u32) -> Rgb<u8> {
-    let h =
-        (u64::from(label).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f64 / (1u64 << 24) as f64;
-    Rgb(foundobj_core::colour::hsv(h as f32, 0.75, 0.92).map(|x| x.round() as u8))
+    Rgb(foundobj_core::colour::instance_colour(u64::from(label)))
 }
 
 /// Writes `path`: one top-down panel of `scene` per labelling in `panels`, left to right.
