@@ -49,6 +49,10 @@ enum Command {
     Bench(commands::bench::Command),
     /// Train the agent (seed and merge policies, backbone) and collect pseudo labels.
     Train(Box<commands::train::Args>),
+    /// A run's configuration: `config show` prints it with every default filled in,
+    /// `config check FILE` validates a file.
+    #[command(subcommand)]
+    Config(commands::config::Command),
     /// A run's pseudo masks as ScanNet prediction files (and coloured PLYs).
     Export(commands::export::Args),
     /// Segment scenes with a trained agent (no reward server), as ScanNet prediction files.
@@ -73,6 +77,7 @@ fn main() -> anyhow::Result<()> {
         Command::Score(args) => commands::score::run(args),
         Command::Bench(command) => commands::bench::run(command),
         Command::Train(args) => commands::train::run(*args),
+        Command::Config(command) => commands::config::run(command),
         Command::Export(args) => commands::export::run(args),
         Command::Segment(args) => commands::segment::run(args),
     }

@@ -3,6 +3,7 @@
 pub mod baseline;
 pub mod bench;
 pub mod center_field;
+pub mod config;
 pub mod dbscan;
 pub mod eval;
 pub mod export;
