@@ -5,6 +5,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::geometry::{Aabb, Part, Shape, bx, cyl, cyl_capped};
+use super::wall_items;
 
 /// A furniture class (the 18 classes of the ScanNet instance benchmark).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -116,7 +117,7 @@ pub(crate) fn u(rng: &mut ChaCha8Rng, a: f32, b: f32) -> f32 {
     if b > a { rng.random_range(a..b) } else { a }
 }
 
-fn jitter(rng: &mut ChaCha8Rng, c: [f32; 3], amount: f32) -> [f32; 3] {
+pub(super) fn jitter(rng: &mut ChaCha8Rng, c: [f32; 3], amount: f32) -> [f32; 3] {
     let d = u(rng, -amount, amount);
     c.map(|v| (v + d + u(rng, -amount, amount) * 0.4).clamp(0.0, 255.0))
 }
@@ -148,12 +149,12 @@ pub(crate) fn fabric(rng: &mut ChaCha8Rng) -> [f32; 3] {
 }
 
 /// A saturated colour (pictures, books).
-fn bright(rng: &mut ChaCha8Rng) -> [f32; 3] {
+pub(super) fn bright(rng: &mut ChaCha8Rng) -> [f32; 3] {
     crate::colour::hsv(u(rng, 0.0, 1.0), u(rng, 0.4, 0.9), u(rng, 0.35, 0.95))
 }
 
 /// A surface colour for a furniture body: wood, neutral or fabric.
-fn body(rng: &mut ChaCha8Rng) -> [f32; 3] {
+pub(super) fn body(rng: &mut ChaCha8Rng) -> [f32; 3] {
     match rng.random_range(0..3) {
         0 => wood(rng),
         1 => neutral(rng, 40.0, 230.0),
@@ -162,7 +163,7 @@ fn body(rng: &mut ChaCha8Rng) -> [f32; 3] {
 }
 
 /// A slightly different shade of `c` (a door panel on a cabinet body).
-fn shade_of(rng: &mut ChaCha8Rng, c: [f32; 3]) -> [f32; 3] {
+pub(super) fn shade_of(rng: &mut ChaCha8Rng, c: [f32; 3]) -> [f32; 3] {
     let f = if rng.random_bool(0.5) {
         u(rng, 0.75, 0.9)
     } else {
@@ -188,11 +189,11 @@ pub(crate) fn build(kind: Kind, rng: &mut ChaCha8Rng, height: f32) -> Furniture 
         Kind::Sink => sink(rng),
         Kind::Bathtub => bathtub(rng),
         Kind::OtherFurniture => other(rng),
-        Kind::Door => door(rng, height),
-        Kind::Window => window(rng, height),
-        Kind::Picture => picture(rng),
-        Kind::Curtain => curtain(rng, height, false),
-        Kind::ShowerCurtain => curtain(rng, height, true),
+        Kind::Door => wall_items::door(rng, height),
+        Kind::Window => wall_items::window(rng, height),
+        Kind::Picture => wall_items::picture(rng),
+        Kind::Curtain => wall_items::curtain(rng, height, false),
+        Kind::ShowerCurtain => wall_items::curtain(rng, height, true),
     };
     Furniture {
         kind,
@@ -202,7 +203,7 @@ pub(crate) fn build(kind: Kind, rng: &mut ChaCha8Rng, height: f32) -> Furniture 
     }
 }
 
-type Built = (Vec<Part>, Vec<[f32; 3]>, Mount);
+pub(super) type Built = (Vec<Part>, Vec<[f32; 3]>, Mount);
 
 fn chair(rng: &mut ChaCha8Rng) -> Built {
     let w = u(rng, 0.42, 0.56);
@@ -710,133 +711,4 @@ fn other(rng: &mut ChaCha8Rng) -> Built {
             (parts, vec![c, legc], Mount::Free)
         }
     }
-}
-
-fn door(rng: &mut ChaCha8Rng, height: f32) -> Built {
-    let w = u(rng, 0.78, 0.95);
-    let h = u(rng, 1.98, 2.12).min(height - 0.15);
-    let t = u(rng, 0.035, 0.05);
-    let c = if rng.random_bool(0.5) {
-        wood(rng)
-    } else {
-        neutral(rng, 150.0, 245.0)
-    };
-    let handle = neutral(rng, 120.0, 200.0);
-    let parts = vec![
-        bx([-w / 2.0, -t / 2.0, 0.0], [w / 2.0, t / 2.0, h], 0),
-        bx(
-            [w / 2.0 - 0.14, -t / 2.0 - 0.05, 0.98],
-            [w / 2.0 - 0.04, -t / 2.0, 1.02],
-            1,
-        ),
-    ];
-    (parts, vec![c, handle], Mount::Wall { gap: 0.0 })
-}
-
-fn window(rng: &mut ChaCha8Rng, height: f32) -> Built {
-    let w = u(rng, 0.8, 1.6);
-    let sill = u(rng, 0.8, 1.05);
-    let h = u(rng, 0.8, 1.3).min(height - sill - 0.2).max(0.5);
-    let t = u(rng, 0.04, 0.07);
-    let f = u(rng, 0.04, 0.07);
-    let frame = neutral(rng, 180.0, 250.0);
-    let glass = {
-        let g = neutral(rng, 150.0, 215.0);
-        [g[0] * 0.9, g[1] * 0.95, g[2]]
-    };
-    let (y0, y1) = (-t / 2.0, t / 2.0);
-    let parts = vec![
-        bx([-w / 2.0, y0, sill], [w / 2.0, y1, sill + f], 0),
-        bx([-w / 2.0, y0, sill + h - f], [w / 2.0, y1, sill + h], 0),
-        bx(
-            [-w / 2.0, y0, sill + f],
-            [-w / 2.0 + f, y1, sill + h - f],
-            0,
-        ),
-        bx([w / 2.0 - f, y0, sill + f], [w / 2.0, y1, sill + h - f], 0),
-        bx(
-            [-w / 2.0 + f, 0.0, sill + f],
-            [w / 2.0 - f, y1, sill + h - f],
-            1,
-        ),
-        // The sill board.
-        bx(
-            [-w / 2.0 - 0.05, y0 - 0.06, sill - 0.03],
-            [w / 2.0 + 0.05, y1, sill],
-            0,
-        ),
-    ];
-    (parts, vec![frame, glass], Mount::Wall { gap: 0.0 })
-}
-
-fn picture(rng: &mut ChaCha8Rng) -> Built {
-    let w = u(rng, 0.35, 1.0);
-    let h = u(rng, 0.3, 0.8);
-    let zc = u(rng, 1.25, 1.65);
-    let t = u(rng, 0.02, 0.035);
-    let f = u(rng, 0.02, 0.05);
-    let frame = if rng.random_bool(0.5) {
-        wood(rng)
-    } else {
-        neutral(rng, 20.0, 240.0)
-    };
-    let mut palette = vec![frame];
-    let (z0, z1) = (zc - h / 2.0, zc + h / 2.0);
-    let (y0, y1) = (-t / 2.0, t / 2.0);
-    let mut parts = vec![
-        bx([-w / 2.0, y0 - 0.008, z0], [w / 2.0, y1, z0 + f], 0),
-        bx([-w / 2.0, y0 - 0.008, z1 - f], [w / 2.0, y1, z1], 0),
-        bx(
-            [-w / 2.0, y0 - 0.008, z0 + f],
-            [-w / 2.0 + f, y1, z1 - f],
-            0,
-        ),
-        bx([w / 2.0 - f, y0 - 0.008, z0 + f], [w / 2.0, y1, z1 - f], 0),
-    ];
-    let bands = rng.random_range(1..=3);
-    let bw = (w - 2.0 * f) / bands as f32;
-    for k in 0..bands {
-        palette.push(bright(rng));
-        let x0 = -w / 2.0 + f + k as f32 * bw;
-        parts.push(bx(
-            [x0, y0, z0 + f],
-            [x0 + bw, y1, z1 - f],
-            palette.len() - 1,
-        ));
-    }
-    (parts, palette, Mount::Wall { gap: 0.0 })
-}
-
-fn curtain(rng: &mut ChaCha8Rng, height: f32, shower: bool) -> Built {
-    let w = u(rng, 0.9, 2.0);
-    let (z0, z1) = if shower {
-        (u(rng, 0.3, 0.55), u(rng, 1.85, 2.0).min(height - 0.1))
-    } else {
-        (u(rng, 0.02, 0.15), height - u(rng, 0.08, 0.2))
-    };
-    let amp = u(rng, 0.015, 0.035);
-    let c = if shower {
-        neutral(rng, 180.0, 245.0)
-    } else {
-        fabric(rng)
-    };
-    let parts = vec![Part {
-        shape: Shape::Sheet {
-            x0: -w / 2.0,
-            x1: w / 2.0,
-            z0,
-            z1,
-            y0: 0.0,
-            amp,
-            wavelength: u(rng, 0.12, 0.25),
-        },
-        color: 0,
-    }];
-    (
-        parts,
-        vec![c],
-        Mount::Wall {
-            gap: u(rng, 0.005, 0.025),
-        },
-    )
 }

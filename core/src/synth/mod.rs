@@ -21,6 +21,8 @@ mod furniture;
 mod geometry;
 pub mod objects;
 mod room;
+mod tessellate;
+mod wall_items;
 
 use crate::{Error, Features, Mesh, Result};
 
