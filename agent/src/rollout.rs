@@ -204,7 +204,6 @@ fn sample_inner(
     config: &RolloutConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<Sampled> {
-    let pc = *policy.config();
     let mut skipped = 0;
     let mut live: Vec<Live> = Vec::new();
     for &(scene, anchor) in anchors {
@@ -238,7 +237,41 @@ fn sample_inner(
         return Ok(batch);
     }
 
-    // t = 0: the seed policy picks one superpoint of the environment.
+    seed_step(policy, scenes, &mut live, config, rng);
+    for step in 1..config.max_steps {
+        if !merge_step(
+            policy, scenes, &mut live, step, scorer, config, rng, &mut batch,
+        )? {
+            break;
+        }
+    }
+
+    batch.trajectories = live
+        .into_iter()
+        .map(|t| Trajectory {
+            scene: t.scene,
+            anchor: t.anchor,
+            seed: t.seed.expect("every live trajectory took its seed step"),
+            merges: t.merges,
+            rewards: t.rewards,
+            dones: t.dones,
+            region: t.region,
+            verdict: t.verdict,
+            success_at_default: t.success_at_default,
+        })
+        .collect();
+    Ok(batch)
+}
+
+/// t = 0: the seed policy picks one superpoint of every trajectory's environment.
+fn seed_step(
+    policy: &PolicyNet,
+    scenes: &[RolloutScene<'_>],
+    live: &mut [Live],
+    config: &RolloutConfig,
+    rng: &mut ChaCha8Rng,
+) {
+    let pc = *policy.config();
     let n = pc.seed_candidates as usize;
     let picks: Vec<Vec<u32>> = live
         .iter()
@@ -287,127 +320,123 @@ fn sample_inner(
         t.done = config.max_steps == 1 || t.frontier.is_empty();
         t.dones.push(t.done);
     }
+}
 
-    // t ≥ 1: the merge policy grows the region; every new region is scored.
-    let m = pc.merge_neighbours as usize;
-    for step in 1..config.max_steps {
-        let active: Vec<usize> = (0..live.len()).filter(|&i| !live[i].done).collect();
-        if active.is_empty() {
-            break;
-        }
-        let slots: Vec<Vec<u32>> = active
-            .iter()
-            .map(|&i| {
-                let f = &live[i].frontier;
-                choose(rng, f.len(), m).into_iter().map(|j| f[j]).collect()
-            })
-            .collect();
-        let tokens: Vec<Tensor> = active
-            .iter()
-            .zip(&slots)
-            .map(|(&i, s)| {
-                let t = &live[i];
-                let prepared = scenes[t.scene].prepared;
-                let features = scenes[t.scene].features;
-                let region = region_token(features, &t.region, &prepared.region_weights(&t.region));
-                Tensor::cat(&[region.unsqueeze(0), gather(features, s)], 0)
-            })
-            .collect();
-        let out = policy.merge(&Tensor::stack(&tokens, 0));
-        let probs = to_vec(&out.logits.sigmoid());
-        let values = to_vec(&out.value);
-        let actions: Vec<bool> = probs
-            .iter()
-            .map(|&p| {
-                if config.greedy {
-                    p > 0.5
-                } else {
-                    rng.random::<f32>() < p
-                }
-            })
-            .collect();
-        let action_tensor = Tensor::from_slice(
-            &actions
-                .iter()
-                .map(|&a| if a { 1f32 } else { 0.0 })
-                .collect::<Vec<_>>(),
-        )
-        .view([active.len() as i64, (m + 1) as i64])
-        .to_device(out.logits.device());
-        let log_probs = to_vec(&bernoulli_log_prob(&out.logits, &action_tensor));
-        let mut candidates = Vec::with_capacity(active.len());
-        for (b, &i) in active.iter().enumerate() {
-            let row = b * (m + 1)..(b + 1) * (m + 1);
-            let t = &mut live[i];
-            let mut region = t.region.clone();
-            for (j, &s) in slots[b].iter().enumerate() {
-                if actions[row.start + 1 + j] {
-                    region.push(s);
-                }
-            }
-            region.sort_unstable();
-            region.dedup();
-            t.merges.push(MergeStep {
-                region: std::mem::replace(&mut t.region, region),
-                neighbours: slots[b].clone(),
-                actions: actions[row.clone()].to_vec(),
-                log_probs: log_probs[row].to_vec(),
-                value: values[b],
-            });
-            candidates.push(Candidate {
-                scene: scenes[t.scene].prepared.name.clone(),
-                superpoints: t.region.clone(),
-            });
-        }
-        batch.candidates_scored += candidates.len();
-        let verdicts = scorer.score(&candidates);
-        if verdicts.len() != candidates.len() {
-            return Err(AgentError::Scorer(ScoreError::Unavailable(format!(
-                "{} verdicts for {} candidates",
-                verdicts.len(),
-                candidates.len()
-            ))));
-        }
-        for (&i, verdict) in active.iter().zip(verdicts) {
-            let verdict = verdict.map_err(|e| {
-                AgentError::Scorer(e.context(format_args!(
-                    "scene {}, region {:?}",
-                    scenes[live[i].scene].prepared.name, live[i].region
-                )))
-            })?;
-            let t = &mut live[i];
-            let success = verdict.success();
-            t.success_at_default |= verdict.success_at_default;
-            t.verdict = Some(verdict);
-            t.rewards.push(if success {
-                config.success_reward
-            } else {
-                config.failure_reward
-            });
-            t.done = success || step + 1 == config.max_steps;
-            if !t.done {
-                t.frontier = scenes[t.scene].prepared.frontier(&t.region);
-                t.done = t.frontier.is_empty();
-            }
-            t.dones.push(t.done);
-        }
+/// Step `step` ≥ 1: the merge policy grows every region still going; every new region is
+/// scored. `false` when no trajectory was left to grow.
+#[allow(clippy::too_many_arguments)]
+fn merge_step(
+    policy: &PolicyNet,
+    scenes: &[RolloutScene<'_>],
+    live: &mut [Live],
+    step: usize,
+    scorer: &dyn RewardScorer,
+    config: &RolloutConfig,
+    rng: &mut ChaCha8Rng,
+    batch: &mut Sampled,
+) -> Result<bool> {
+    let m = policy.config().merge_neighbours as usize;
+    let active: Vec<usize> = (0..live.len()).filter(|&i| !live[i].done).collect();
+    if active.is_empty() {
+        return Ok(false);
     }
-
-    batch.trajectories = live
-        .into_iter()
-        .map(|t| Trajectory {
-            scene: t.scene,
-            anchor: t.anchor,
-            seed: t.seed.expect("every live trajectory took its seed step"),
-            merges: t.merges,
-            rewards: t.rewards,
-            dones: t.dones,
-            region: t.region,
-            verdict: t.verdict,
-            success_at_default: t.success_at_default,
+    let slots: Vec<Vec<u32>> = active
+        .iter()
+        .map(|&i| {
+            let f = &live[i].frontier;
+            choose(rng, f.len(), m).into_iter().map(|j| f[j]).collect()
         })
         .collect();
-    Ok(batch)
+    let tokens: Vec<Tensor> = active
+        .iter()
+        .zip(&slots)
+        .map(|(&i, s)| {
+            let t = &live[i];
+            let prepared = scenes[t.scene].prepared;
+            let features = scenes[t.scene].features;
+            let region = region_token(features, &t.region, &prepared.region_weights(&t.region));
+            Tensor::cat(&[region.unsqueeze(0), gather(features, s)], 0)
+        })
+        .collect();
+    let out = policy.merge(&Tensor::stack(&tokens, 0));
+    let probs = to_vec(&out.logits.sigmoid());
+    let values = to_vec(&out.value);
+    let actions: Vec<bool> = probs
+        .iter()
+        .map(|&p| {
+            if config.greedy {
+                p > 0.5
+            } else {
+                rng.random::<f32>() < p
+            }
+        })
+        .collect();
+    let action_tensor = Tensor::from_slice(
+        &actions
+            .iter()
+            .map(|&a| if a { 1f32 } else { 0.0 })
+            .collect::<Vec<_>>(),
+    )
+    .view([active.len() as i64, (m + 1) as i64])
+    .to_device(out.logits.device());
+    let log_probs = to_vec(&bernoulli_log_prob(&out.logits, &action_tensor));
+    let mut candidates = Vec::with_capacity(active.len());
+    for (b, &i) in active.iter().enumerate() {
+        let row = b * (m + 1)..(b + 1) * (m + 1);
+        let t = &mut live[i];
+        let mut region = t.region.clone();
+        for (j, &s) in slots[b].iter().enumerate() {
+            if actions[row.start + 1 + j] {
+                region.push(s);
+            }
+        }
+        region.sort_unstable();
+        region.dedup();
+        t.merges.push(MergeStep {
+            region: std::mem::replace(&mut t.region, region),
+            neighbours: slots[b].clone(),
+            actions: actions[row.clone()].to_vec(),
+            log_probs: log_probs[row].to_vec(),
+            value: values[b],
+        });
+        candidates.push(Candidate {
+            scene: scenes[t.scene].prepared.name.clone(),
+            superpoints: t.region.clone(),
+        });
+    }
+    batch.candidates_scored += candidates.len();
+    let verdicts = scorer.score(&candidates);
+    if verdicts.len() != candidates.len() {
+        return Err(AgentError::Scorer(ScoreError::Unavailable(format!(
+            "{} verdicts for {} candidates",
+            verdicts.len(),
+            candidates.len()
+        ))));
+    }
+    for (&i, verdict) in active.iter().zip(verdicts) {
+        let verdict = verdict.map_err(|e| {
+            AgentError::Scorer(e.context(format_args!(
+                "scene {}, region {:?}",
+                scenes[live[i].scene].prepared.name, live[i].region
+            )))
+        })?;
+        let t = &mut live[i];
+        let success = verdict.success();
+        t.success_at_default |= verdict.success_at_default;
+        t.verdict = Some(verdict);
+        t.rewards.push(if success {
+            config.success_reward
+        } else {
+            config.failure_reward
+        });
+        t.done = success || step + 1 == config.max_steps;
+        if !t.done {
+            t.frontier = scenes[t.scene].prepared.frontier(&t.region);
+            t.done = t.frontier.is_empty();
+        }
+        t.dones.push(t.done);
+    }
+    Ok(true)
 }
 
 /// One rollout task: a trajectory from each of `anchors` of one scene, sampled from `seed`.

@@ -141,45 +141,7 @@ pub fn read_scene_bytes(bytes: &[u8], origin: &Path) -> Result<Scene> {
         SafeTensors::read_metadata(bytes).map_err(|e| container_error(bytes, origin, e))?;
     let bad = |array: &str, problem: String| Error::array(origin, array, problem);
 
-    // Metadata.
-    let Some(meta) = meta.metadata() else {
-        return Err(bad(
-            METADATA,
-            format!("missing (expected format \"{SCENE_FORMAT}\")"),
-        ));
-    };
-    match meta.get("format").map(String::as_str) {
-        Some(SCENE_FORMAT) => {}
-        Some(other) => {
-            return Err(bad(
-                METADATA,
-                format!("format {other:?}, expected \"{SCENE_FORMAT}\""),
-            ));
-        }
-        None => {
-            return Err(bad(
-                METADATA,
-                format!("no format entry (expected \"{SCENE_FORMAT}\")"),
-            ));
-        }
-    }
-    match meta.get("version").map(String::as_str) {
-        Some(SCENE_VERSION) => {}
-        Some(other) => {
-            return Err(bad(
-                METADATA,
-                format!("version {other:?}, this reader reads version \"{SCENE_VERSION}\""),
-            ));
-        }
-        None => return Err(bad(METADATA, "no version entry".into())),
-    }
-    let name = match meta.get("name") {
-        Some(n) if !n.is_empty() => n.clone(),
-        _ => origin
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-    };
+    let name = scene_name(&meta, origin)?;
 
     let req = |array: &str| {
         tensors
@@ -187,31 +149,11 @@ pub fn read_scene_bytes(bytes: &[u8], origin: &Path) -> Result<Scene> {
             .map_err(|_| bad(array, "missing".into()))
     };
     let opt = |array: &str| tensors.tensor(array).ok();
-    // Checks dtype and shape; `None` in `expected` is a free dimension, `names` spells the
-    // expected shape in the error.
     let check = |array: &str,
                  t: &safetensors::tensor::TensorView,
                  dtype: Dtype,
                  expected: &[Option<usize>],
-                 names: &str|
-     -> Result<()> {
-        if t.dtype() != dtype {
-            return Err(bad(
-                array,
-                format!("dtype {:?}, expected {dtype:?}", t.dtype()),
-            ));
-        }
-        let shape = t.shape();
-        let fits = shape.len() == expected.len()
-            && shape
-                .iter()
-                .zip(expected)
-                .all(|(&s, e)| e.is_none_or(|e| e == s));
-        if !fits {
-            return Err(bad(array, format!("shape {shape:?}, expected {names}")));
-        }
-        Ok(())
-    };
+                 names: &str| check_array(origin, array, t, dtype, expected, names);
 
     let xyz = req("xyz")?;
     check("xyz", &xyz, Dtype::F32, &[None, Some(3)], "[N, 3]")?;
@@ -310,6 +252,76 @@ pub fn read_scene_bytes(bytes: &[u8], origin: &Path) -> Result<Scene> {
     };
     scene.validate(origin)?;
     Ok(scene)
+}
+
+/// The scene's name from the file's metadata (format and version checked), or the file stem
+/// when the metadata names none.
+fn scene_name(meta: &safetensors::tensor::Metadata, origin: &Path) -> Result<String> {
+    let bad = |array: &str, problem: String| Error::array(origin, array, problem);
+    let Some(meta) = meta.metadata() else {
+        return Err(bad(
+            METADATA,
+            format!("missing (expected format \"{SCENE_FORMAT}\")"),
+        ));
+    };
+    match meta.get("format").map(String::as_str) {
+        Some(SCENE_FORMAT) => {}
+        Some(other) => {
+            return Err(bad(
+                METADATA,
+                format!("format {other:?}, expected \"{SCENE_FORMAT}\""),
+            ));
+        }
+        None => {
+            return Err(bad(
+                METADATA,
+                format!("no format entry (expected \"{SCENE_FORMAT}\")"),
+            ));
+        }
+    }
+    match meta.get("version").map(String::as_str) {
+        Some(SCENE_VERSION) => {}
+        Some(other) => {
+            return Err(bad(
+                METADATA,
+                format!("version {other:?}, this reader reads version \"{SCENE_VERSION}\""),
+            ));
+        }
+        None => return Err(bad(METADATA, "no version entry".into())),
+    }
+    Ok(match meta.get("name") {
+        Some(n) if !n.is_empty() => n.clone(),
+        _ => origin
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+    })
+}
+
+/// Checks an array's dtype and shape; `None` in `expected` is a free dimension, `names`
+/// spells the expected shape in the error.
+fn check_array(
+    origin: &Path,
+    array: &str,
+    t: &safetensors::tensor::TensorView,
+    dtype: Dtype,
+    expected: &[Option<usize>],
+    names: &str,
+) -> Result<()> {
+    let bad = |problem: String| Error::array(origin, array, problem);
+    if t.dtype() != dtype {
+        return Err(bad(format!("dtype {:?}, expected {dtype:?}", t.dtype())));
+    }
+    let shape = t.shape();
+    let fits = shape.len() == expected.len()
+        && shape
+            .iter()
+            .zip(expected)
+            .all(|(&s, e)| e.is_none_or(|e| e == s));
+    if !fits {
+        return Err(bad(format!("shape {shape:?}, expected {names}")));
+    }
+    Ok(())
 }
 
 /// An owned little-endian array for the safetensors writer.

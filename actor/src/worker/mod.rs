@@ -117,8 +117,44 @@ fn retry_recovering<T, F: std::future::Future<Output = Result<T>>>(
     }
 }
 
+/// A joined actor: its link to the learner (made anew after a failed call) and its scorer.
+struct Session<'a> {
+    options: &'a WorkerOptions,
+    runtime: tokio::runtime::Runtime,
+    link: std::cell::RefCell<LearnerLink>,
+    incarnation: u64,
+    scorer: RemoteScorer,
+}
+
+impl Session<'_> {
+    /// A fresh link to the learner.
+    fn connect(&self) -> impl std::future::Future<Output = Result<LearnerLink>> + '_ {
+        LearnerLink::connect(
+            &self.options.learner,
+            Duration::from_secs(5),
+            &self.options.security,
+        )
+    }
+
+    /// After a failed call the link is made anew: a restarted learner is a new server (a new
+    /// shared-memory service, a new WatchPolicy stream).
+    fn reconnect(&self) {
+        if let Ok(fresh) = self.runtime.block_on(self.connect()) {
+            let _guard = self.runtime.enter();
+            fresh.watch(&self.options.id);
+            *self.link.borrow_mut() = fresh;
+        }
+    }
+}
+
 /// Runs an actor until the learner says the run is over or `stop` is set.
 pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> {
+    let (session, worker) = join(options)?;
+    work(&session, worker, stop)
+}
+
+/// Connects to the learner and joins the run, then to the reward servers it names.
+fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -135,15 +171,6 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         "connecting to the learner",
         connect,
     )?);
-    // After a failed call the link is made anew: a restarted learner is a new server (a new
-    // shared-memory service, a new WatchPolicy stream).
-    let reconnect = || {
-        if let Ok(fresh) = runtime.block_on(connect()) {
-            let _guard = runtime.enter();
-            fresh.watch(&options.id);
-            *link.borrow_mut() = fresh;
-        }
-    };
     let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_string())
         .unwrap_or_default();
@@ -213,21 +240,45 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         .map_err(|e| ActorError::Invalid(format!("dataset {}: {e}", dataset_dir.display())))?;
     tracing::info!(actor = %options.id, run = %join.run_id, reward = %reward_address, dataset = %dataset_dir.display(), "joined");
     let scorer = RemoteScorer::new(pool, runtime.handle().clone());
-    let mut worker = Worker {
+    let worker = Worker {
         config,
         dataset,
         policies: BTreeMap::new(),
         scenes: HashMap::new(),
     };
+    Ok((
+        Session {
+            options,
+            runtime,
+            link,
+            incarnation,
+            scorer,
+        },
+        worker,
+    ))
+}
+
+/// Takes tasks until the learner says the run is over or `stop` is set.
+fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<WorkerSummary> {
+    let Session {
+        options,
+        runtime,
+        link,
+        incarnation,
+        scorer,
+    } = session;
+    let (options, incarnation) = (*options, *incarnation);
+    let give_up = options.give_up_after;
+    let reconnect = || session.reconnect();
     let mut summary = WorkerSummary::default();
     // A task that rolling out again cannot fix goes back to the learner with its reason; any
     // other error ends the actor (the supervisor restarts it).
     let fail_task = |task: &pb::RolloutTask, e: ActorError| -> Result<()> {
         let failure = permanent_failure(&e).ok_or(e)?;
         report_failure(
-            &runtime,
+            runtime,
             give_up,
-            &link,
+            link,
             reconnect,
             task,
             options,
@@ -242,7 +293,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             wait_ms: 2000,
         };
         let response = retry_recovering(
-            &runtime,
+            runtime,
             give_up,
             "asking for a task",
             || {
@@ -262,7 +313,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         let policy_version = task.policy_version;
         if !worker.policies.contains_key(&policy_version) {
             let weights = retry_recovering(
-                &runtime,
+                runtime,
                 give_up,
                 "fetching the policy",
                 || {
@@ -289,7 +340,7 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
         // cannot fix goes back to the learner with the task.
         let retry_start = Instant::now();
         let rolled = loop {
-            match worker.roll_out(&task, &scorer) {
+            match worker.roll_out(&task, scorer) {
                 Err(ActorError::Scorer(e))
                     if !e.is_permanent() && retry_start.elapsed() < give_up =>
                 {
@@ -318,9 +369,9 @@ pub fn run(options: &WorkerOptions, stop: &AtomicBool) -> Result<WorkerSummary> 
             failure: None,
         };
         let ack = submit(
-            &runtime,
+            runtime,
             give_up,
-            &link,
+            link,
             reconnect,
             &batch,
             "submitting trajectories",
