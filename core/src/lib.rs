@@ -20,6 +20,7 @@ pub mod neighbours;
 pub mod normals;
 pub mod npy;
 pub mod ply;
+pub mod point_mask;
 pub mod prepare;
 pub mod scene;
 pub mod scene_file;

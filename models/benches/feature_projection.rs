@@ -5,6 +5,9 @@
 //! pooling + 1×1 convolution, so the figure is the pipeline's cost without the ViT).
 #![allow(missing_docs)] // `criterion_group!` generates an undocumented function
 
+#[path = "../tests/support/venv.rs"]
+mod venv;
+
 #[path = "../tests/support/rgbd_scene.rs"]
 mod rgbd_scene;
 
@@ -23,7 +26,7 @@ use tch::Device;
 const REPEAT: usize = 4;
 
 fn venv_python() -> PathBuf {
-    foundobj_models::setup::venv_python()
+    venv::venv_python()
         .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 

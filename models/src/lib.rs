@@ -7,5 +7,4 @@ pub mod device;
 pub mod extractor;
 pub mod feature_projection;
 pub mod policy;
-pub mod setup;
 pub mod weights;

@@ -3,6 +3,9 @@
 //! so `scripts/bench-reference.sh` times the shipped network exactly), and loading
 //! a file with TRELLIS's encoder names and shapes (fp16) into the `full` network.
 
+#[path = "support/venv.rs"]
+mod venv;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -10,7 +13,7 @@ use foundobj_models::center_field::{CenterField, CenterFieldConfig, FieldHead};
 use tch::{Device, Kind, Tensor};
 
 fn venv_python() -> PathBuf {
-    let python = foundobj_models::setup::venv_python()
+    let python = venv::venv_python()
         .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)");
     assert!(
         python.exists(),

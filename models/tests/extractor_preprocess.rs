@@ -3,6 +3,9 @@
 //! 320×240 frame, run by the setup venv's torch as a TorchScript module; and the `rgb`
 //! extractor's cell statistics.
 
+#[path = "support/venv.rs"]
+mod venv;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -11,7 +14,7 @@ use foundobj_models::extractor::{Extractor, Preprocess};
 use tch::{CModule, Device, Kind, Tensor};
 
 fn venv_python() -> PathBuf {
-    foundobj_models::setup::venv_python()
+    venv::venv_python()
         .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 

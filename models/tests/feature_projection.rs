@@ -5,6 +5,9 @@
 //! mean over observed points, the unobserved superpoint is zero and flagged, and a coarse
 //! feature map is sampled exactly as libtorch's bicubic upsampling.
 
+#[path = "support/venv.rs"]
+mod venv;
+
 #[path = "support/rgbd_scene.rs"]
 mod rgbd_scene;
 
@@ -19,7 +22,7 @@ use rgbd_scene::{COLORS, HIDDEN_SUPERPOINT, RgbdScene};
 use tch::{Device, Tensor};
 
 fn venv_python() -> PathBuf {
-    foundobj_models::setup::venv_python()
+    venv::venv_python()
         .expect("LIBTORCH is not set or not <venv>/lib/pythonX.Y/site-packages/torch: source scripts/env.sh (after scripts/setup.sh)")
 }
 

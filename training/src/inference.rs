@@ -34,9 +34,10 @@ use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError};
 use tch::{Device, nn};
 
 use crate::checkpoint::Checkpoints;
+use crate::config::{TrainConfig, mix};
 use crate::dedup::{MaskRef, remove_duplications};
 use crate::error::{Result, TrainingError};
-use crate::train::{RunDir, TrainConfig, mix};
+use crate::run_dir::RunDir;
 
 /// How a trajectory's final region is scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -3,16 +3,18 @@
 //! rollout tasks and learns from their trajectories, the run folder (config.toml,
 //! checkpoints, metrics.csv, plots), and the agent's replay on held-out scenes.
 //!
-//! The learner process serves [`iteration::Learner`] to actor processes; `foundobj train
-//! --single-process` drives the same [`train::Trainer`] with the rollouts in its own threads.
+//! The learner process serves [`Learner`] to actor processes; `foundobj train
+//! --single-process` drives the same iterations with a [`Trainer`], the rollouts in its own
+//! threads.
 
 pub mod auxiliary;
 pub mod checkpoint;
+pub mod config;
 pub mod dedup;
 pub mod error;
 pub mod gae;
 pub mod inference;
-pub mod iteration;
+pub mod learner;
 pub mod memory;
 pub mod metrics;
 pub mod plots;
@@ -20,8 +22,14 @@ pub mod ppo;
 pub mod predictions;
 pub mod pseudo;
 pub mod run_config;
+pub mod run_dir;
 pub mod scorer;
-pub mod train;
+pub mod trainer;
 pub mod update;
 
+pub use config::TrainConfig;
 pub use error::{Result, TrainingError};
+pub use learner::Learner;
+pub use run_config::RunConfig;
+pub use run_dir::RunDir;
+pub use trainer::Trainer;

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use foundobj_scoring::{RewardRule, ScoringConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::train::{RunDir, TrainConfig};
+use crate::config::TrainConfig;
+use crate::run_dir::RunDir;
 
 /// Why a configuration file cannot be used. Every variant names the file.
 #[derive(Debug, thiserror::Error)]

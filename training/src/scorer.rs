@@ -8,9 +8,10 @@ use foundobj_core::dataset::Dataset;
 use foundobj_models::center_field::{CenterField, default_checkpoint};
 use foundobj_scoring::{RewardRule, ScoringCore};
 
+use crate::config::training_scenes;
 use crate::error::{Result, TrainingError};
+use crate::learner::BankPersistence;
 use crate::run_config::RunConfig;
-use crate::train::{BankPersistence, training_scenes};
 
 impl BankPersistence for ScoringCore {
     fn snapshot(&self) -> Result<String> {

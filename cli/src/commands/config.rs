@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Subcommand;
+use foundobj_training::RunDir;
 use foundobj_training::run_config::{self, ConfigFile, RunConfig, Section};
-use foundobj_training::train::RunDir;
 
 use super::train::DEFAULT_DATASET;
 

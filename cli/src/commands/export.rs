@@ -9,9 +9,10 @@ use foundobj_core::dataset::Dataset;
 use foundobj_core::eval::ScenePred;
 use foundobj_core::export::{write_coloured_ply, write_prediction_files};
 use foundobj_core::mesh::Mesh;
+use foundobj_training::RunDir;
+use foundobj_training::config::training_scenes;
 use foundobj_training::predictions::{MaskSet, scene_predictions};
 use foundobj_training::pseudo::PseudoStore;
-use foundobj_training::train::{RunDir, training_scenes};
 
 use super::train::RunConfig;
 

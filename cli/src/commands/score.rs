@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
 use foundobj_reward_client::client::RewardClient;
@@ -43,69 +42,6 @@ pub struct Args {
     timeout: u64,
     #[command(flatten)]
     security: foundobj_security::ClientSecurityArgs,
-}
-
-/// Points of `scene` marked by a mask file.
-fn mask_points(scene: &Scene, path: &std::path::Path) -> anyhow::Result<Vec<bool>> {
-    let n = scene.num_points();
-    let is_ply = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("ply"));
-    if is_ply {
-        let mesh = foundobj_core::ply::read_ply(path)?;
-        if mesh.vertices.is_empty() {
-            bail!("{}: the PLY has no points", path.display());
-        }
-        let tree = kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&scene.xyz)
-            .with_context(|| format!("indexing the points of scene {}", scene.name))?;
-        let mut marked = vec![false; n];
-        for p in &mesh.vertices {
-            let nearest = tree
-                .query(p)
-                .nearest_n::<kiddo::SquaredEuclidean<f32>>(std::num::NonZeroUsize::MIN)
-                .execute();
-            if let Some(q) = nearest.first() {
-                marked[q.item as usize] = true;
-            }
-        }
-        return Ok(marked);
-    }
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut marked = Vec::with_capacity(n);
-    for (i, line) in text.lines().enumerate() {
-        let v: f64 = line.trim().parse().with_context(|| {
-            format!(
-                "{}: line {} is not a number: {line:?}",
-                path.display(),
-                i + 1
-            )
-        })?;
-        marked.push(v != 0.0);
-    }
-    if marked.len() != n {
-        bail!(
-            "{}: {} lines, but scene {} has {n} points (one line per point)",
-            path.display(),
-            marked.len(),
-            scene.name
-        );
-    }
-    Ok(marked)
-}
-
-/// Superpoints with at least half of their points marked.
-fn superpoints_of(scene: &Scene, marked: &[bool]) -> Vec<u32> {
-    let k = scene.num_superpoints();
-    let mut inside = vec![0usize; k];
-    let mut total = vec![0usize; k];
-    for (p, &s) in scene.superpoint.iter().enumerate() {
-        total[s as usize] += 1;
-        inside[s as usize] += usize::from(marked[p]);
-    }
-    (0..k as u32)
-        .filter(|&s| 2 * inside[s as usize] >= total[s as usize] && inside[s as usize] > 0)
-        .collect()
 }
 
 fn print_text(c: &Candidate, r: &ScoreResult) {
@@ -175,8 +111,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .as_ref()
                 .context("--mask-file needs --dataset (to map points onto superpoints)")?;
             let scene = Dataset::open(dir)?.load_scene(&args.scene)?;
-            let marked = mask_points(&scene, path)?;
-            let sp = superpoints_of(&scene, &marked);
+            let marked = foundobj_core::point_mask::read_point_mask(&scene, path)?;
+            let sp = foundobj_core::point_mask::superpoints_of_mask(&scene, &marked);
             if sp.is_empty() {
                 bail!(
                     "{}: the mask covers no superpoint of scene {}",

@@ -14,10 +14,10 @@ use foundobj_core::export::write_prediction_files;
 use foundobj_reward_client::RemoteScorer;
 use foundobj_reward_client::pool::RewardPool;
 use foundobj_scoring::RewardScorer;
+use foundobj_training::RunDir;
 use foundobj_training::inference::{
     MaskScore, NeverAccept, SegmentOptions, Segmenter, scene_predictions,
 };
-use foundobj_training::train::RunDir;
 use serde::Serialize;
 
 use super::export::write_mask_ply;

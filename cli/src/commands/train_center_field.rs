@@ -4,13 +4,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use foundobj_core::synth::objects::{list_samples, read_sample};
-use foundobj_models::center_field::train::{TrainParams, TrainSample, Trainer};
+use foundobj_models::center_field::train::{SampleSet, TrainParams, Trainer};
 use foundobj_models::center_field::{CenterField, CenterFieldConfig, FieldHead};
 use foundobj_models::device::DeviceSpec;
 use indicatif::{ProgressBar, ProgressStyle};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 /// Arguments of `foundobj train-center-field`.
 #[derive(clap::Args, Debug)]
@@ -138,21 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.threads > 0, "--threads must be at least 1");
     tch::set_num_threads(args.threads);
     let device = args.device.resolve()?;
-    let files = list_samples(&args.data)
-        .with_context(|| format!("listing samples in {}", args.data.display()))?;
-    anyhow::ensure!(
-        !files.is_empty(),
-        "no samples under {} (run `foundobj synth objects`)",
-        args.data.display()
-    );
-    // One random sample file per scene folder per draw (REFERENCE §3.5).
-    let mut scenes: Vec<Vec<PathBuf>> = Vec::new();
-    for f in files {
-        match scenes.last_mut() {
-            Some(last) if last[0].parent() == f.parent() => last.push(f),
-            _ => scenes.push(vec![f]),
-        }
-    }
+    let samples = SampleSet::open(&args.data)?;
     let params = TrainParams {
         lr: args.lr,
         batch_size: args.batch_size,
@@ -210,8 +193,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     eprintln!(
         "training {} samples in {} scenes, {} parameters, from step {}",
-        scenes.iter().map(Vec::len).sum::<usize>(),
-        scenes.len(),
+        samples.len(),
+        samples.num_scenes(),
         tr.net
             .var_store()
             .variables()
@@ -230,20 +213,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = std::time::Instant::now();
     let mut last = None;
     while tr.step < args.steps {
-        let mut rng = ChaCha8Rng::seed_from_u64(
-            args.seed ^ (tr.step + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-        );
-        let mut batch = Vec::with_capacity(args.batch_size);
-        for _ in 0..args.batch_size {
-            let scene = &scenes[rng.random_range(0..scenes.len())];
-            let file = &scene[rng.random_range(0..scene.len())];
-            let s = read_sample(file).with_context(|| format!("reading {}", file.display()))?;
-            batch.push(TrainSample {
-                points: s.points,
-                labels: s.labels,
-                centres: s.centres,
-            });
-        }
+        let (batch, mut rng) = samples.batch(args.seed, tr.step, args.batch_size)?;
         let m = tr.train_step(&batch, &mut rng);
         anyhow::ensure!(
             m.loss.is_finite(),

@@ -31,8 +31,9 @@ use serde::Serialize;
 use crate::error::{LearnerError, Result};
 use foundobj_core::atomic::write_atomic_bytes;
 use foundobj_training::TrainingError;
-use foundobj_training::iteration::{Learner, Plan, TransportStats};
-use foundobj_training::train::{PseudoEval, RunDir, TrainConfig};
+use foundobj_training::learner::PseudoEval;
+use foundobj_training::learner::{Learner, Plan, TransportStats};
+use foundobj_training::{RunDir, TrainConfig};
 use service::{Completed, GrpcLearner, JoinInfo, LearnerState};
 
 /// How the learner process runs.
@@ -482,7 +483,7 @@ fn drive_iterations(
             actors: a.actors.len() as u64,
         };
         let results: Vec<Sampled> = a.results.into_values().collect();
-        learner.finish(plan, results, Some(stats))?;
+        learner.optimise(plan, results, Some(stats))?;
         publish(learner, state)?;
         learner.after_iteration()?;
         write_status(learner, state, "training", totals)?;

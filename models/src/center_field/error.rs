@@ -24,6 +24,9 @@ pub enum CenterFieldError {
         /// What is wrong with it.
         problem: String,
     },
+    /// Training samples cannot be found or read (the error names the folder or file).
+    #[error("training samples: {0}")]
+    Samples(String),
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

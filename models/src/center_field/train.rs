@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
@@ -353,4 +353,77 @@ pub fn ema_path(path: &Path) -> std::path::PathBuf {
 /// Where [`Trainer::save`] puts the optimiser state for a checkpoint at `path`.
 pub fn optimiser_path(path: &Path) -> std::path::PathBuf {
     path.with_extension("opt.safetensors")
+}
+
+/// The samples of a `foundobj synth objects` folder, grouped by scene folder: a step draws a
+/// random scene, then a random sample file of it (REFERENCE §3.5), so that scenes with many
+/// samples are not drawn more often.
+#[derive(Debug, Clone)]
+pub struct SampleSet {
+    scenes: Vec<Vec<std::path::PathBuf>>,
+}
+
+impl SampleSet {
+    /// The samples under `dir`; an error when there are none.
+    pub fn open(dir: &Path) -> Result<Self> {
+        let files = foundobj_core::synth::objects::list_samples(dir).map_err(|e| {
+            CenterFieldError::Samples(format!("listing samples in {}: {e}", dir.display()))
+        })?;
+        if files.is_empty() {
+            return Err(CenterFieldError::Samples(format!(
+                "no samples under {} (run `foundobj synth objects`)",
+                dir.display()
+            )));
+        }
+        let mut scenes: Vec<Vec<std::path::PathBuf>> = Vec::new();
+        for f in files {
+            match scenes.last_mut() {
+                Some(last) if last[0].parent() == f.parent() => last.push(f),
+                _ => scenes.push(vec![f]),
+            }
+        }
+        Ok(SampleSet { scenes })
+    }
+
+    /// Sample files.
+    pub fn len(&self) -> usize {
+        self.scenes.iter().map(Vec::len).sum()
+    }
+
+    /// Whether there are none (never, for an opened set).
+    pub fn is_empty(&self) -> bool {
+        self.scenes.is_empty()
+    }
+
+    /// Scene folders.
+    pub fn num_scenes(&self) -> usize {
+        self.scenes.len()
+    }
+
+    /// The batch of the step after `step` in a run seeded `seed`, and the generator that
+    /// step goes on with (augmentation): every step draws from `seed ⊕ (step + 1)·φ`, so a
+    /// resumed run draws what the uninterrupted one would have.
+    pub fn batch(
+        &self,
+        seed: u64,
+        step: u64,
+        size: usize,
+    ) -> Result<(Vec<TrainSample>, ChaCha8Rng)> {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(seed ^ (step + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut batch = Vec::with_capacity(size);
+        for _ in 0..size {
+            let scene = &self.scenes[rng.random_range(0..self.scenes.len())];
+            let file = &scene[rng.random_range(0..scene.len())];
+            let s = foundobj_core::synth::objects::read_sample(file).map_err(|e| {
+                CenterFieldError::Samples(format!("reading {}: {e}", file.display()))
+            })?;
+            batch.push(TrainSample {
+                points: s.points,
+                labels: s.labels,
+                centres: s.centres,
+            });
+        }
+        Ok((batch, rng))
+    }
 }

@@ -14,7 +14,7 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use foundobj_core::dataset::Dataset;
 use foundobj_scoring::RewardRule;
-use foundobj_training::train::training_scenes;
+use foundobj_training::config::training_scenes;
 
 use super::RunConfig;
 

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use foundobj_core::dataset::Dataset;
+use foundobj_training::Trainer;
 use foundobj_training::scorer::in_process_scorer;
-use foundobj_training::train::Trainer;
 
 use super::{Args, RunConfig};
 

@@ -28,8 +28,8 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
+use foundobj_training::config::training_scenes;
 use foundobj_training::inference::{MaskScore, SegmentOptions};
-use foundobj_training::train::training_scenes;
 
 use crate::commands::train::{config_from_file, synthesise_builtin};
 

@@ -202,8 +202,8 @@ pub fn run_key(config: &RunConfig) -> anyhow::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use foundobj_training::TrainConfig;
     use foundobj_training::run_config::default_reward;
-    use foundobj_training::train::TrainConfig;
 
     fn base() -> RunConfig {
         RunConfig {

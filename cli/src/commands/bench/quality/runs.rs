@@ -14,7 +14,7 @@ use foundobj_core::ncut::NcutConfig;
 use foundobj_scoring::RewardScorer;
 use foundobj_training::inference::{NeverAccept, SegmentOptions, Segmenter};
 use foundobj_training::predictions::{MaskSet, scene_predictions};
-use foundobj_training::train::{RunDir, Trainer};
+use foundobj_training::{RunDir, Trainer};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;

@@ -4,9 +4,9 @@
 //! * [`Learner::plan`] picks a batch of scenes, draws each scene's augmentation from a seed,
 //!   computes the superpoint features without gradient, selects the label-free anchors and
 //!   cuts them into one [`TaskSpec`] per scene, each with its own sampling seed;
-//! * the tasks are rolled out — in this process ([`crate::train::Trainer`]) or by actor
-//!   processes (`crate::server`) — with [`foundobj_agent::rollout::run_task`];
-//! * [`Learner::finish`] takes the sampled trajectories in task order, drops failed ones,
+//! * the tasks are rolled out — in this process ([`crate::trainer::Trainer`]) or by actor
+//!   processes (the learner process's server) — with [`foundobj_agent::rollout::run_task`];
+//! * [`Learner::optimise`] takes the sampled trajectories in task order, drops failed ones,
 //!   builds the memories, takes the PPO step with the features recomputed with gradient from
 //!   the same augmentation, merges the successful regions into the pseudo-label store and logs
 //!   a row of `metrics.csv`.
@@ -30,18 +30,39 @@ use foundobj_models::policy::PolicyNet;
 use rand::SeedableRng;
 use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Tensor};
 
 use crate::auxiliary::{LabelledEdges, edge_loss, labelled_edges};
 use crate::checkpoint::{CheckpointState, Checkpoints};
+use crate::config::{TrainConfig, mix, training_scenes};
 use crate::error::{Result, TrainingError};
 use crate::memory::Memories;
 use crate::metrics::{MetricsLog, MetricsRow};
 use crate::predictions::{MaskSet, scene_predictions};
 use crate::pseudo::{PseudoMask, PseudoStore};
-use crate::train::{BankPersistence, PseudoEval, RunDir, TrainConfig, mix, training_scenes};
+use crate::run_dir::RunDir;
 use crate::update::{FeatureSource, ppo_update};
+
+/// The reward scorer's state that must survive a restart (its cost banks), as opaque JSON.
+pub trait BankPersistence {
+    /// A snapshot of every bank.
+    fn snapshot(&self) -> Result<String>;
+    /// Restores a snapshot taken by [`BankPersistence::snapshot`].
+    fn restore(&self, snapshot: &str) -> Result<()>;
+}
+
+/// Pseudo-mask AP, agent ∪ NCut and agent only.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PseudoEval {
+    /// Scenes with ground truth that were evaluated.
+    pub scenes: usize,
+    /// Agent and NCut masks (the training targets).
+    pub pseudo: EvalResult,
+    /// The agent's masks only.
+    pub agent: EvalResult,
+}
 
 /// The var-store prefix of the policy parameters (what actors receive).
 pub const POLICY_PREFIX: &str = "policy.";
@@ -61,14 +82,14 @@ pub struct TaskSpec {
     pub seed: u64,
 }
 
-/// An iteration whose tasks are out: what [`Learner::finish`] needs once they are back.
+/// An iteration whose tasks are out: what [`Learner::optimise`] needs once they are back.
 pub struct Plan {
     /// The iteration (1-based).
     pub iteration: u64,
     /// The policy version (updates applied) the features were computed with; the tasks roll
     /// out with this version.
     pub policy_version: u64,
-    /// The tasks, in the order their results must be given to [`Learner::finish`].
+    /// The tasks, in the order their results must be given to [`Learner::optimise`].
     pub tasks: Vec<TaskSpec>,
     picks: Vec<usize>,
     prepared: Vec<PreparedScene>,
@@ -359,7 +380,7 @@ impl<'a> Learner<'a> {
 
     /// Finishes `plan` with the sampled trajectories of its tasks (in task order): drops,
     /// PPO step, pseudo-label store, metrics row.
-    pub fn finish(
+    pub fn optimise(
         &mut self,
         plan: Plan,
         results: Vec<Sampled>,

@@ -1,5 +1,6 @@
 //! Where `scripts/setup.sh` put things: the virtual environment whose torch wheel provides
 //! libtorch. Its python runs the PyTorch statements that tests and benches compare against.
+// Included (`#[path]`) by the test and bench targets that compare against PyTorch.
 
 use std::path::PathBuf;
 

@@ -1,33 +1,19 @@
-//! The training configuration, the run folder (DESIGN §6), and the single-process run: the
-//! learner's iterations ([`crate::iteration`]) with their rollout tasks run in this process
-//! against an in-process reward scorer.
-//!
-//! Policy lag is the same as in the distributed run: the tasks of iteration `i + L`
-//! (`L = max_policy_lag`) are planned and rolled out before the update of iteration `i`, with
-//! the policy and backbone of that moment, so that a distributed run with one actor draws and
-//! scores exactly what this loop does.
-
-use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+//! The training configuration (`[train]` of a run's config.toml), and what it selects: the
+//! training scenes, the per-iteration seeds.
 
 use foundobj_agent::augment::AugmentConfig;
-use foundobj_agent::rollout::{Sampled, run_task};
 use foundobj_agent::{PrepareConfig, RolloutConfig};
 use foundobj_core::dataset::Dataset;
-use foundobj_core::eval::EvalResult;
 use foundobj_core::ncut::NcutConfig;
 use foundobj_models::backbone::BackboneConfig;
 use foundobj_models::device::DeviceSpec;
 use foundobj_models::policy::PolicyConfig;
-use foundobj_scoring::RewardScorer;
 use serde::{Deserialize, Serialize};
 
 use crate::auxiliary::AuxConfig;
 use crate::error::{Result, TrainingError};
-use crate::iteration::{Learner, Plan};
-use crate::metrics::MetricsLog;
 use crate::ppo::PpoConfig;
-use crate::pseudo::{PseudoConfig, PseudoStore};
+use crate::pseudo::PseudoConfig;
 
 /// Everything a training run is configured with; defaults are the reference's where it has
 /// one. Serialised as the run's `config.toml`.
@@ -153,59 +139,6 @@ impl TrainConfig {
     }
 }
 
-/// The reward scorer's state that must survive a restart (its cost banks), as opaque JSON.
-pub trait BankPersistence {
-    /// A snapshot of every bank.
-    fn snapshot(&self) -> Result<String>;
-    /// Restores a snapshot taken by [`BankPersistence::snapshot`].
-    fn restore(&self, snapshot: &str) -> Result<()>;
-}
-
-/// Pseudo-mask AP, agent ∪ NCut and agent only.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PseudoEval {
-    /// Scenes with ground truth that were evaluated.
-    pub scenes: usize,
-    /// Agent and NCut masks (the training targets).
-    pub pseudo: EvalResult,
-    /// The agent's masks only.
-    pub agent: EvalResult,
-}
-
-/// Paths of a run folder.
-#[derive(Debug, Clone)]
-pub struct RunDir {
-    /// The folder.
-    pub root: PathBuf,
-}
-
-impl RunDir {
-    /// `config.toml`.
-    pub fn config(&self) -> PathBuf {
-        self.root.join("config.toml")
-    }
-    /// `checkpoints/`.
-    pub fn checkpoints(&self) -> PathBuf {
-        self.root.join("checkpoints")
-    }
-    /// `pseudo/`.
-    pub fn pseudo(&self) -> PathBuf {
-        self.root.join("pseudo")
-    }
-    /// `metrics.csv`.
-    pub fn metrics(&self) -> PathBuf {
-        self.root.join("metrics.csv")
-    }
-    /// `plots/`.
-    pub fn plots(&self) -> PathBuf {
-        self.root.join("plots")
-    }
-    /// `eval.json`.
-    pub fn eval(&self) -> PathBuf {
-        self.root.join("eval.json")
-    }
-}
-
 /// splitmix64 of `a` and `b`: independent seeds per iteration and scene.
 pub fn mix(a: u64, b: u64) -> u64 {
     let mut z = a ^ b.wrapping_mul(0x9e37_79b9_7f4a_7c15);
@@ -221,90 +154,4 @@ pub fn training_scenes(dataset: &Dataset, split: &str) -> Result<Vec<String>> {
     } else {
         dataset.split(split)?.to_vec()
     })
-}
-
-/// The learner, its rollouts and the reward scorer in one process.
-pub struct Trainer<'a> {
-    learner: Learner<'a>,
-    scorer: &'a dyn RewardScorer,
-}
-
-impl<'a> Trainer<'a> {
-    /// Sets up a run in `run_dir` over `dataset`: a fresh one, or (with `resume`) the last
-    /// checkpoint of an existing one. `scorer` must know every training scene.
-    pub fn new(
-        dataset: Dataset,
-        run_dir: &Path,
-        config: TrainConfig,
-        scorer: &'a dyn RewardScorer,
-        banks: Option<&'a dyn BankPersistence>,
-        resume: bool,
-    ) -> Result<Self> {
-        let run = RunDir {
-            root: run_dir.to_path_buf(),
-        };
-        Ok(Trainer {
-            learner: Learner::new(dataset, run, config, banks, resume)?,
-            scorer,
-        })
-    }
-
-    /// Iterations completed.
-    pub fn iteration(&self) -> u64 {
-        self.learner.iteration()
-    }
-
-    /// The pseudo-label store.
-    pub fn store(&self) -> &PseudoStore {
-        self.learner.store()
-    }
-
-    /// The metrics so far.
-    pub fn metrics(&self) -> &MetricsLog {
-        self.learner.metrics()
-    }
-
-    /// Runs until `config.iterations` iterations are done, `config.max_seconds` of training
-    /// time have passed, or `stop` says so (checked between iterations), checkpointing,
-    /// evaluating and plotting as configured; a final checkpoint, evaluation (when GT exists)
-    /// and plots are written at the end.
-    pub fn run(&mut self, stop: &dyn Fn() -> bool) -> Result<Option<PseudoEval>> {
-        let mut queue: VecDeque<(Plan, Vec<Sampled>)> = VecDeque::new();
-        while !self.learner.done() && !stop() {
-            let config = self.learner.config();
-            let ahead =
-                (self.learner.iteration() + 1 + config.max_policy_lag).min(config.iterations);
-            while self.learner.planned() < ahead {
-                let plan = self.learner.plan()?;
-                let results = self.roll_out(&plan)?;
-                queue.push_back((plan, results));
-            }
-            let (plan, results) = queue
-                .pop_front()
-                .expect("the iteration after the last finished one is planned");
-            self.learner.finish(plan, results, None)?;
-            self.learner.after_iteration()?;
-        }
-        self.learner.conclude()
-    }
-
-    /// The plan's tasks, rolled out here in task order.
-    fn roll_out(&self, plan: &Plan) -> Result<Vec<Sampled>> {
-        let config = self.learner.config();
-        (0..plan.tasks.len())
-            .map(|i| {
-                let (prepared, features) = plan.task_scene(i);
-                let task = &plan.tasks[i];
-                Ok(run_task(
-                    self.learner.policy(),
-                    prepared,
-                    features,
-                    &task.anchors,
-                    task.seed,
-                    self.scorer,
-                    &config.rollout,
-                )?)
-            })
-            .collect()
-    }
 }
