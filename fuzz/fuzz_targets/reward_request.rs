@@ -12,15 +12,15 @@ use std::sync::{Arc, OnceLock};
 
 use foundobj_core::scene_file::read_scene_bytes;
 use foundobj_proto::v1 as pb;
+use foundobj_reward_client::convert;
+use foundobj_scoring::{RewardRule, ScoringConfig, ScoringCore};
 use libfuzzer_sys::fuzz_target;
 use pb::reward_reply::Result as Reply;
 use pb::reward_request::Call;
 use prost::Message;
 use reward_server::batching::BatchConfig;
-use foundobj_reward_client::convert;
 use reward_server::handler::{Limits, RewardHandler};
 use reward_server::metrics::Metrics;
-use foundobj_scoring::{RewardRule, ScoringConfig, ScoringCore};
 
 /// The scene every Score request may name (written by `fuzz/seeds`).
 const SCENE_ID: &str = "row";
