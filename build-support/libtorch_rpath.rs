@@ -1,5 +1,5 @@
-//! The build script of every crate that links libtorch (models, actor, learner, reward-server,
-//! cli): a library's link arguments do not reach dependent binaries, so each of those crates
+//! The build script of every crate that links libtorch (models, scoring, reward-client, agent,
+//! training, the three processes, cli, tests): a library's link arguments do not reach dependent binaries, so each of those crates
 //! runs this one file. It gives the crate's binaries and test executables an rpath to libtorch,
 //! so they run with an empty environment, and with the `cuda` feature keeps libtorch_cuda
 //! linked (`--as-needed` would drop it, and CUDA would never register).

@@ -6,10 +6,18 @@ use foundobj_scoring::ScoreError;
 /// What can go wrong while an actor works through its tasks.
 #[derive(Debug, thiserror::Error)]
 pub enum ActorError {
-    /// A task this actor cannot use (its scene does not load or prepare, its features or
-    /// policy do not fit, a malformed record), or a learner reply that makes no sense.
+    /// A task this actor cannot use: its scene does not load or prepare, its features or
+    /// policy do not fit, a record is malformed. Reported to the learner with the task.
     #[error("{0}")]
-    Invalid(String),
+    Task(String),
+    /// The actor cannot start work: the learner's configuration does not parse, no reward
+    /// server is known, the dataset does not open, an address is malformed.
+    #[error("{0}")]
+    Setup(String),
+    /// The learner answered something that makes no sense (a malformed or mismatched reply,
+    /// an unexpected status).
+    #[error("{0}")]
+    Protocol(String),
     /// A peer (learner, reward server) cannot be reached now; worth retrying.
     #[error("unavailable: {0}")]
     Unavailable(String),
@@ -29,7 +37,7 @@ impl From<AgentError> for ActorError {
         match e {
             AgentError::Scorer(s) => ActorError::Scorer(s),
             AgentError::Scene(m) | AgentError::Rollout(m) | AgentError::Record(m) => {
-                ActorError::Invalid(m)
+                ActorError::Task(m)
             }
         }
     }

@@ -13,9 +13,23 @@ pub enum LearnerError {
     /// A `--listen` address that cannot be served (malformed, or unsafe without a token).
     #[error("{0}")]
     Address(String),
-    /// A transport could not be set up or failed (listening, serving).
+    /// A gRPC address could not be listened on.
+    #[error("transport: cannot listen on {addr}: {source}")]
+    Listen {
+        /// The address.
+        addr: std::net::SocketAddr,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The shared-memory service could not be started.
     #[error("transport: {0}")]
-    Transport(String),
+    Shm(#[from] foundobj_shm::ShmError),
+    /// The async runtime of the transports could not be started.
+    #[error("transport: {0}")]
+    Runtime(std::io::Error),
+    /// The transports stopped handing in task results while the run went on.
+    #[error("transport: the task channel closed")]
+    TasksClosed,
     /// A task failed the same way on [`FAILURES_TO_FAIL_THE_RUN`] tries and retrying cannot
     /// fix it: the run stops with the failing component's message.
     ///

@@ -55,7 +55,7 @@ impl Checkpoints {
         fail::fail_point!("checkpoint-weights-written", |_| std::process::abort());
         state.weights = name.clone();
         let text = serde_json::to_string_pretty(&state)
-            .map_err(|e| TrainingError::Format(format!("cannot encode checkpoint state: {e}")))?;
+            .map_err(|e| TrainingError::Encode(format!("cannot encode checkpoint state: {e}")))?;
         write_atomic_bytes(&self.dir.join("state.json"), text.as_bytes())?;
         let entries = std::fs::read_dir(&self.dir).map_err(|e| TrainingError::io(&self.dir, e))?;
         for entry in entries.flatten() {
@@ -76,13 +76,13 @@ impl Checkpoints {
         let text = std::fs::read_to_string(&path).map_err(|e| TrainingError::io(&path, e))?;
         serde_json::from_str(&text)
             .map(Some)
-            .map_err(|e| TrainingError::Format(format!("{}: {e}", path.display())))
+            .map_err(|e| TrainingError::Corrupt(format!("{}: {e}", path.display())))
     }
 
     /// Loads the committed weights into `vars` and returns the state.
     pub fn load(&self, vars: &mut VarStore) -> Result<CheckpointState> {
         let state = self.state()?.ok_or_else(|| {
-            TrainingError::Invalid(format!(
+            TrainingError::MissingCheckpoint(format!(
                 "{}: no checkpoint to resume from",
                 self.dir.display()
             ))

@@ -99,12 +99,12 @@ impl TrainConfig {
         self.device
             .parse::<DeviceSpec>()
             .and_then(DeviceSpec::resolve)
-            .map_err(|e| TrainingError::Invalid(format!("device: {e}")))
+            .map_err(|e| TrainingError::Config(format!("device: {e}")))
     }
 
     /// Checks what the networks and the loop need.
     pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(TrainingError::Invalid(format!("train config: {m}")));
+        let bad = |m: String| Err(TrainingError::Config(format!("train config: {m}")));
         if self.scenes_per_batch == 0 {
             return bad("scenes_per_batch must be ≥ 1".into());
         }
@@ -134,7 +134,7 @@ impl TrainConfig {
         }
         self.device
             .parse::<DeviceSpec>()
-            .map_err(|e| TrainingError::Invalid(format!("train config: device: {e}")))?;
+            .map_err(|e| TrainingError::Config(format!("train config: device: {e}")))?;
         Ok(())
     }
 }

@@ -13,12 +13,29 @@ pub enum TrainingError {
         /// The cause.
         source: std::io::Error,
     },
-    /// A file's contents are not what they should be.
+    /// The configuration does not fit (a value out of range, a device that is not there, a
+    /// dataset with nothing to train on).
     #[error("{0}")]
-    Format(String),
-    /// An argument or configuration does not fit.
+    Config(String),
+    /// A file's contents are not what they should be (a checkpoint, the pseudo-label store,
+    /// metrics.csv), or do not fit the run.
     #[error("{0}")]
-    Invalid(String),
+    Corrupt(String),
+    /// The run has no checkpoint where one is needed (to resume, to segment).
+    #[error("{0}")]
+    MissingCheckpoint(String),
+    /// Something could not be encoded for writing (JSON, weights).
+    #[error("{0}")]
+    Encode(String),
+    /// A training curve could not be drawn.
+    #[error("{0}")]
+    Plot(String),
+    /// Rollout results that do not belong to the iteration being optimised.
+    #[error("{0}")]
+    Protocol(String),
+    /// The in-process scoring core could not be built or restored.
+    #[error("{0}")]
+    Scorer(String),
     /// Scene data could not be loaded.
     #[error(transparent)]
     Core(#[from] foundobj_core::Error),

@@ -62,7 +62,7 @@ impl FromStr for MaskScore {
             "confidence" => Ok(MaskScore::Confidence),
             "value" => Ok(MaskScore::Value),
             "reward" => Ok(MaskScore::Reward),
-            other => Err(TrainingError::Invalid(format!(
+            other => Err(TrainingError::Config(format!(
                 "mask score {other:?}: expected confidence, value or reward"
             ))),
         }
@@ -229,7 +229,7 @@ impl Segmenter {
         config.validate()?;
         let dir = run.checkpoints();
         if !dir.join("state.json").is_file() {
-            return Err(TrainingError::Invalid(format!(
+            return Err(TrainingError::MissingCheckpoint(format!(
                 "{}: the run has no checkpoint (no state.json; train it first)",
                 dir.display()
             )));
@@ -239,7 +239,7 @@ impl Segmenter {
         let backbone = Backbone::new(&(vars.root() / "backbone"), config.backbone);
         let policy = PolicyNet::new(&(vars.root() / "policy"), config.policy);
         let state = Checkpoints::new(&dir)?.load(&mut vars).map_err(|e| {
-            TrainingError::Format(format!(
+            TrainingError::Corrupt(format!(
                 "{}: the checkpoint does not fit the run's config.toml: {e}",
                 dir.display()
             ))
@@ -273,7 +273,7 @@ impl Segmenter {
         options: &SegmentOptions,
     ) -> Result<Segmentation> {
         if options.best_of == 0 {
-            return Err(TrainingError::Invalid("best_of must be ≥ 1".into()));
+            return Err(TrainingError::Config("best_of must be ≥ 1".into()));
         }
         let prepare = PrepareConfig {
             augment: AugmentConfig {

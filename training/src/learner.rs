@@ -181,7 +181,7 @@ impl<'a> Learner<'a> {
         let device = config.compute_device()?;
         let names = training_scenes(&dataset, &config.split)?;
         if names.is_empty() {
-            return Err(TrainingError::Invalid(format!(
+            return Err(TrainingError::Config(format!(
                 "dataset {} has no scenes to train on",
                 dataset.root().display()
             )));
@@ -311,7 +311,7 @@ impl<'a> Learner<'a> {
     /// The policy parameters as safetensors bytes (what actors load).
     pub fn policy_weights(&self) -> Result<Vec<u8>> {
         foundobj_models::weights::encode(&self.vars, POLICY_PREFIX, None)
-            .map_err(|e| TrainingError::Format(format!("encoding the policy weights: {e}")))
+            .map_err(|e| TrainingError::Encode(format!("encoding the policy weights: {e}")))
     }
 
     /// Whether training should stop: `config.iterations` done or `config.max_seconds` spent.
@@ -387,13 +387,13 @@ impl<'a> Learner<'a> {
         transport: Option<TransportStats>,
     ) -> Result<()> {
         if plan.iteration != self.iteration + 1 {
-            return Err(TrainingError::Invalid(format!(
+            return Err(TrainingError::Protocol(format!(
                 "iteration {} finished after iteration {}",
                 plan.iteration, self.iteration
             )));
         }
         if results.len() != plan.tasks.len() {
-            return Err(TrainingError::Invalid(format!(
+            return Err(TrainingError::Protocol(format!(
                 "iteration {}: {} task result(s) for {} task(s)",
                 plan.iteration,
                 results.len(),
@@ -622,7 +622,7 @@ impl<'a> Learner<'a> {
         let result = self.evaluate_into_metrics()?;
         if let Some(r) = &result {
             let text = serde_json::to_string_pretty(r)
-                .map_err(|e| TrainingError::Format(format!("cannot encode eval.json: {e}")))?;
+                .map_err(|e| TrainingError::Encode(format!("cannot encode eval.json: {e}")))?;
             foundobj_core::atomic::write_atomic_bytes(&self.run.eval(), text.as_bytes())?;
         }
         crate::plots::write_plots(&self.run.plots(), self.metrics.rows())?;

@@ -110,7 +110,7 @@ impl MetricsLog {
             let mut lines = text.lines();
             let header = lines.next().unwrap_or_default();
             if header != COLUMNS.join(",") {
-                return Err(TrainingError::Format(format!(
+                return Err(TrainingError::Corrupt(format!(
                     "{}: header differs from this version's columns",
                     path.display()
                 )));
@@ -120,7 +120,7 @@ impl MetricsLog {
                 for (i, cell) in line.split(',').enumerate().take(COLUMNS.len()) {
                     if !cell.is_empty() {
                         row.0[i] = Some(cell.parse().map_err(|_| {
-                            TrainingError::Format(format!(
+                            TrainingError::Corrupt(format!(
                                 "{}: line {}: column {} is not a number: {cell:?}",
                                 path.display(),
                                 n + 2,

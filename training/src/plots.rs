@@ -109,7 +109,7 @@ pub fn write_plots(dir: &Path, rows: &[MetricsRow]) -> Result<()> {
         }
         let path = dir.join(format!("{stem}.png"));
         draw(&path, title, &series)
-            .map_err(|e| TrainingError::Format(format!("{}: cannot draw: {e}", path.display())))?;
+            .map_err(|e| TrainingError::Plot(format!("{}: cannot draw: {e}", path.display())))?;
     }
     Ok(())
 }

@@ -186,7 +186,7 @@ impl PseudoStore {
                 .iter()
                 .find(|&&s| s as usize >= sp_voxels.len())
             {
-                return Err(TrainingError::Invalid(format!(
+                return Err(TrainingError::Corrupt(format!(
                     "scene {scene}: pseudo mask has superpoint {s}, beyond the {} superpoints",
                     sp_voxels.len()
                 )));
@@ -290,7 +290,7 @@ fn read_dir(dir: &Path) -> Result<BTreeMap<String, Vec<PseudoMask>>> {
         }
         let text = std::fs::read_to_string(&path).map_err(|e| TrainingError::io(&path, e))?;
         let file: SceneFile = serde_json::from_str(&text).map_err(|e| {
-            TrainingError::Format(format!("{}: not a pseudo-label file: {e}", path.display()))
+            TrainingError::Corrupt(format!("{}: not a pseudo-label file: {e}", path.display()))
         })?;
         out.insert(file.scene, file.masks);
     }
@@ -302,7 +302,7 @@ fn write_scene(dir: &Path, scene: &str, masks: &[PseudoMask]) -> Result<()> {
         scene: scene.to_string(),
         masks: masks.to_vec(),
     })
-    .map_err(|e| TrainingError::Format(format!("cannot encode pseudo labels of {scene}: {e}")))?;
+    .map_err(|e| TrainingError::Encode(format!("cannot encode pseudo labels of {scene}: {e}")))?;
     Ok(write_atomic_bytes(
         &scene_path(dir, scene),
         text.as_bytes(),

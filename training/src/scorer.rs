@@ -16,14 +16,14 @@ use crate::run_config::RunConfig;
 impl BankPersistence for ScoringCore {
     fn snapshot(&self) -> Result<String> {
         serde_json::to_string(&self.snapshot_banks())
-            .map_err(|e| TrainingError::Format(format!("cannot encode the cost banks: {e}")))
+            .map_err(|e| TrainingError::Encode(format!("cannot encode the cost banks: {e}")))
     }
 
     fn restore(&self, snapshot: &str) -> Result<()> {
         let banks = serde_json::from_str(snapshot)
-            .map_err(|e| TrainingError::Format(format!("checkpoint cost banks: {e}")))?;
+            .map_err(|e| TrainingError::Corrupt(format!("checkpoint cost banks: {e}")))?;
         self.restore_banks(banks)
-            .map_err(|e| TrainingError::Invalid(format!("restoring the cost banks: {e}")))
+            .map_err(|e| TrainingError::Scorer(format!("restoring the cost banks: {e}")))
     }
 }
 
@@ -42,15 +42,15 @@ pub fn in_process_scorer(
             .map(Path::to_path_buf)
             .unwrap_or_else(default_checkpoint);
         let field = CenterField::load(&path, tch::Device::Cpu).map_err(|e| {
-            TrainingError::Invalid(format!("loading the centre field {}: {e}", path.display()))
+            TrainingError::Scorer(format!("loading the centre field {}: {e}", path.display()))
         })?;
         ScoringCore::with_center_field(config.reward.clone(), field)
     }
-    .map_err(|e| TrainingError::Invalid(format!("building the scoring core: {e}")))?;
+    .map_err(|e| TrainingError::Scorer(format!("building the scoring core: {e}")))?;
     for name in training_scenes(dataset, &config.train.split)? {
         let scene = dataset.load_scene(&name)?;
         core.load_scene(&name, scene).map_err(|e| {
-            TrainingError::Invalid(format!("loading scene {name} into the scoring core: {e}"))
+            TrainingError::Scorer(format!("loading scene {name} into the scoring core: {e}"))
         })?;
     }
     Ok(core)

@@ -50,7 +50,7 @@ fn status(s: tonic::Status) -> ActorError {
             ActorError::Unavailable(format!("learner: {}{cause}", s.message()))
         }
         tonic::Code::NotFound => ActorError::NotFound(s.message().to_string()),
-        _ => ActorError::Invalid(format!("learner: {}", s.message())),
+        _ => ActorError::Protocol(format!("learner: {}", s.message())),
     }
 }
 
@@ -77,7 +77,7 @@ impl LearnerLink {
         }
         let endpoint = security
             .endpoint(address)
-            .map_err(|e| ActorError::Invalid(format!("learner: {e}")))?
+            .map_err(|e| ActorError::Setup(format!("learner: {e}")))?
             .connect_timeout(timeout)
             .tcp_nodelay(true);
         let uri = endpoint.uri().clone();
@@ -114,19 +114,19 @@ impl LearnerLink {
         .map_err(|e| ActorError::Unavailable(format!("shm call: {e}")))?
         .map_err(|e| ActorError::Unavailable(format!("learner: {e}")))?;
         let reply = pb::LearnerReply::decode(reply.as_slice())
-            .map_err(|e| ActorError::Invalid(format!("malformed learner reply: {e}")))?;
+            .map_err(|e| ActorError::Protocol(format!("malformed learner reply: {e}")))?;
         match reply.result {
             Some(Reply::Error(s)) => Err(status(tonic::Status::new(
                 tonic::Code::from(s.code),
                 s.message,
             ))),
             Some(r) => Ok(r),
-            None => Err(ActorError::Invalid("empty learner reply".into())),
+            None => Err(ActorError::Protocol("empty learner reply".into())),
         }
     }
 
     fn mismatch() -> ActorError {
-        ActorError::Invalid("the learner answered another call".into())
+        ActorError::Protocol("the learner answered another call".into())
     }
 
     /// Join.

@@ -185,7 +185,7 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
         async move { link.join(request).await }
     })?;
     let config: ActorConfig = toml::from_str(&join.config_toml)
-        .map_err(|e| ActorError::Invalid(format!("the learner's configuration: {e}")))?;
+        .map_err(|e| ActorError::Setup(format!("the learner's configuration: {e}")))?;
     let threads = if options.threads > 0 {
         options.threads
     } else {
@@ -208,7 +208,7 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
         options.reward.clone()
     };
     if reward_addresses.is_empty() {
-        return Err(ActorError::Invalid(
+        return Err(ActorError::Setup(
             "no reward server: pass one, or start the learner with one".into(),
         ));
     }
@@ -237,7 +237,7 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(&join.dataset));
     let dataset = Dataset::open(&dataset_dir)
-        .map_err(|e| ActorError::Invalid(format!("dataset {}: {e}", dataset_dir.display())))?;
+        .map_err(|e| ActorError::Setup(format!("dataset {}: {e}", dataset_dir.display())))?;
     tracing::info!(actor = %options.id, run = %join.run_id, reward = %reward_address, dataset = %dataset_dir.display(), "joined");
     let scorer = RemoteScorer::new(pool, runtime.handle().clone());
     let worker = Worker {
@@ -397,7 +397,7 @@ fn permanent_failure(e: &ActorError) -> Option<pb::TaskFailure> {
             code: s.code().to_string(),
             message: s.message().to_string(),
         }),
-        ActorError::Invalid(m) => Some(pb::TaskFailure {
+        ActorError::Task(m) => Some(pb::TaskFailure {
             code: "INVALID_TASK".to_string(),
             message: m.clone(),
         }),
@@ -474,7 +474,7 @@ impl Worker {
         let vars = VarStore::new(Device::Cpu);
         let policy = PolicyNet::new(&(vars.root() / "policy"), self.config.policy);
         foundobj_models::weights::load(&vars, "policy.", weights)
-            .map_err(|e| ActorError::Invalid(format!("policy version {version}: {e}")))?;
+            .map_err(|e| ActorError::Task(format!("policy version {version}: {e}")))?;
         self.policies.insert(version, (vars, policy));
         while self.policies.len() > 3 {
             self.policies.pop_first();
@@ -490,13 +490,14 @@ impl Worker {
         // For the fail-fast tests: `FAILPOINTS=actor-roll-out=return(WHY)` makes every task
         // unusable, a deterministic failure the learner must end the run with.
         fail::fail_point!("actor-roll-out", |why: Option<String>| Err(
-            ActorError::Invalid(why.unwrap_or_else(|| "fail point actor-roll-out".into()))
+            ActorError::Task(why.unwrap_or_else(|| "fail point actor-roll-out".into()))
         ));
         let id = &task.scene_id;
         if !self.scenes.contains_key(id) {
-            let scene = self.dataset.load_scene(id).map_err(|e| {
-                ActorError::Invalid(format!("task {}: scene {id}: {e}", task.task_id))
-            })?;
+            let scene = self
+                .dataset
+                .load_scene(id)
+                .map_err(|e| ActorError::Task(format!("task {}: scene {id}: {e}", task.task_id)))?;
             self.scenes.insert(id.clone(), scene);
         }
         let prepared =
@@ -504,14 +505,14 @@ impl Worker {
         let (_, policy) = &self.policies[&task.policy_version];
         let dim = policy.config().dim as usize;
         if task.feature_dim as usize != dim {
-            return Err(ActorError::Invalid(format!(
+            return Err(ActorError::Task(format!(
                 "task {}: features of dimension {}, the policy takes {dim}",
                 task.task_id, task.feature_dim
             )));
         }
         let features = features_from_record(&task.features, prepared.num_superpoints(), dim)?;
         let anchors = u32_values(&task.anchors)
-            .ok_or_else(|| ActorError::Invalid(format!("task {}: ragged anchors", task.task_id)))?;
+            .ok_or_else(|| ActorError::Task(format!("task {}: ragged anchors", task.task_id)))?;
         Ok(run_task(
             policy,
             &prepared,

@@ -155,10 +155,6 @@ pub async fn serve_grpc(
     .await
 }
 
-fn transport(e: impl std::fmt::Display) -> LearnerError {
-    LearnerError::Transport(e.to_string())
-}
-
 /// The tasks of `plan` as messages, queued in the book.
 fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
     let mut book = state.book.lock().unwrap_or_else(|e| e.into_inner());
@@ -213,7 +209,7 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     let mut learner = Learner::new(dataset, run.clone(), config.clone(), None, options.resume)?;
     let (tx, rx) = std::sync::mpsc::channel::<Completed>();
     let config_toml = toml::to_string(&config)
-        .map_err(|e| TrainingError::Format(format!("encoding the configuration: {e}")))?;
+        .map_err(|e| TrainingError::Encode(format!("encoding the configuration: {e}")))?;
     let state = Arc::new(LearnerState::new(
         JoinInfo {
             run_id: run
@@ -233,7 +229,7 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
         .enable_all()
         .thread_name("learner-io")
         .build()
-        .map_err(transport)?;
+        .map_err(LearnerError::Runtime)?;
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
     let mut servers = Vec::new();
     let mut shm_servers = Vec::new();
@@ -248,8 +244,7 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
                     handler,
                     runtime.handle().clone(),
                     foundobj_shm::ShmConfig::default(),
-                )
-                .map_err(transport)?;
+                )?;
                 println!("listening shm://{name}");
                 shm_servers.push(server);
                 continue;
@@ -257,8 +252,10 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
         };
         let listener = runtime
             .block_on(tokio::net::TcpListener::bind(addr))
-            .map_err(|e| LearnerError::Transport(format!("cannot listen on {addr}: {e}")))?;
-        let local = listener.local_addr().map_err(transport)?;
+            .map_err(|source| LearnerError::Listen { addr, source })?;
+        let local = listener
+            .local_addr()
+            .map_err(|source| LearnerError::Listen { addr, source })?;
         println!("listening grpc://{local}");
         let mut rx = shutdown_rx.clone();
         servers.push(runtime.spawn(serve_grpc(
@@ -365,7 +362,7 @@ fn write_status_with(
         resumed_from: totals.resumed_from,
     };
     let text = serde_json::to_string_pretty(&status)
-        .map_err(|e| TrainingError::Format(format!("encoding status.json: {e}")))?;
+        .map_err(|e| TrainingError::Encode(format!("encoding status.json: {e}")))?;
     Ok(write_atomic_bytes(
         &learner.run_dir().root.join("status.json"),
         text.as_bytes(),
@@ -452,7 +449,7 @@ fn drive_iterations(
                     }
                 }
                 Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                    return Err(LearnerError::Transport("the task channel closed".into()));
+                    return Err(LearnerError::TasksClosed);
                 }
             }
         }
