@@ -18,7 +18,7 @@
 use std::time::Instant;
 
 use foundobj_agent::rollout::{Sampled, finish_batch, select_anchors};
-use foundobj_agent::{PreparedScene, wire};
+use foundobj_agent::{PreparedScene, Trajectory, wire};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
 use foundobj_core::eval::{EvalMode, EvalResult, evaluate};
@@ -441,31 +441,7 @@ impl<'a> Learner<'a> {
         );
         let update_s = update_start.elapsed().as_secs_f64();
 
-        let mut new_masks = 0;
-        for (b, &s) in picks.iter().enumerate() {
-            let candidates: Vec<PseudoMask> = batch
-                .trajectories
-                .iter()
-                .filter(|t| t.scene == b)
-                .filter_map(|t| {
-                    let v = t.verdict?;
-                    v.pseudo_score().map(|score| PseudoMask {
-                        superpoints: t.region.clone(),
-                        score,
-                        semantic: v.semantic_ok,
-                        iteration: it,
-                    })
-                })
-                .collect();
-            if candidates.is_empty() {
-                continue;
-            }
-            let name = self.scenes[s].name.clone();
-            new_masks += self
-                .store
-                .update(&name, candidates, &self.sp_voxels[s])?
-                .added;
-        }
+        let new_masks = self.collect_pseudo_masks(&batch.trajectories, &picks, it)?;
         let seconds = self.last_finish.elapsed().as_secs_f64();
         self.last_finish = Instant::now();
         self.elapsed_s += seconds;
@@ -529,6 +505,41 @@ impl<'a> Learner<'a> {
         );
         self.metrics.push(row)?;
         Ok(())
+    }
+
+    /// Merges the accepted regions of `trajectories` (batch index `b` is scene `picks[b]`)
+    /// into the pseudo-label store; the number of masks it added.
+    fn collect_pseudo_masks(
+        &mut self,
+        trajectories: &[Trajectory],
+        picks: &[usize],
+        it: u64,
+    ) -> Result<usize> {
+        let mut new_masks = 0;
+        for (b, &s) in picks.iter().enumerate() {
+            let candidates: Vec<PseudoMask> = trajectories
+                .iter()
+                .filter(|t| t.scene == b)
+                .filter_map(|t| {
+                    let v = t.verdict?;
+                    v.pseudo_score().map(|score| PseudoMask {
+                        superpoints: t.region.clone(),
+                        score,
+                        semantic: v.semantic_ok,
+                        iteration: it,
+                    })
+                })
+                .collect();
+            if candidates.is_empty() {
+                continue;
+            }
+            let name = self.scenes[s].name.clone();
+            new_masks += self
+                .store
+                .update(&name, candidates, &self.sp_voxels[s])?
+                .added;
+        }
+        Ok(new_masks)
     }
 
     /// Saves a checkpoint now.

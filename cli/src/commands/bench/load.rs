@@ -352,6 +352,40 @@ impl Drop for Server {
     }
 }
 
+/// The load's clients: `--grpc-clients` over gRPC (each with a second connection that sends
+/// a wrong token) and `--shm-clients` over shared memory.
+async fn connect_clients(
+    args: &LoadArgs,
+    grpc: &str,
+    shm_name: &str,
+    token: &Token,
+) -> anyhow::Result<Vec<(RewardClient, Option<RewardClient>, &'static str)>> {
+    let timeout = Duration::from_secs(30);
+    let max = args.max_message_bytes * 4;
+    let right = ClientSecurity::new(Some(token.clone()), None);
+    let wrong = ClientSecurity::new(
+        Some(Token::parse("load-wrong-token-0000000000", "bench load")?),
+        None,
+    );
+    let mut clients = Vec::new();
+    for _ in 0..args.grpc_clients {
+        clients.push((
+            RewardClient::connect(grpc, timeout, max, &right).await?,
+            Some(RewardClient::connect(grpc, timeout, max, &wrong).await?),
+            "grpc",
+        ));
+    }
+    for _ in 0..args.shm_clients {
+        let address = format!("shm://{shm_name}");
+        clients.push((
+            RewardClient::connect(&address, timeout, max, &right).await?,
+            None,
+            "shm",
+        ));
+    }
+    Ok(clients)
+}
+
 /// Runs the load test.
 pub fn run(args: LoadArgs) -> anyhow::Result<()> {
     if args.grpc_clients + args.shm_clients == 0 || args.duration_s <= 0.0 {
@@ -399,29 +433,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
     let pid = server.pid();
     let report = runtime.block_on(async {
         let grpc = server.grpc.clone();
-        let timeout = Duration::from_secs(30);
-        let max = args.max_message_bytes * 4;
-        let right = ClientSecurity::new(Some(token.clone()), None);
-        let wrong = ClientSecurity::new(
-            Some(Token::parse("load-wrong-token-0000000000", "bench load")?),
-            None,
-        );
-        let mut clients = Vec::new();
-        for _ in 0..args.grpc_clients {
-            clients.push((
-                RewardClient::connect(&grpc, timeout, max, &right).await?,
-                Some(RewardClient::connect(&grpc, timeout, max, &wrong).await?),
-                "grpc",
-            ));
-        }
-        for _ in 0..args.shm_clients {
-            let address = format!("shm://{shm_name}");
-            clients.push((
-                RewardClient::connect(&address, timeout, max, &right).await?,
-                None,
-                "shm",
-            ));
-        }
+        let clients = connect_clients(&args, &grpc, &shm_name, &token).await?;
         let (rss_before, _) = memory_kib(pid);
         let start = Instant::now();
         let duration = Duration::from_secs_f64(args.duration_s);
