@@ -36,13 +36,6 @@ pub enum Error {
 }
 
 impl Error {
-    /// An [`Error::NotFound`] for a scene that is not loaded.
-    pub fn scene_not_loaded(scene: &str) -> Self {
-        Error::NotFound(format!(
-            "scene {scene:?} is not loaded on this reward server (load it with LoadScene)"
-        ))
-    }
-
     /// An [`Error::InvalidArgument`].
     pub fn invalid(message: impl Into<String>) -> Self {
         Error::InvalidArgument(message.into())

@@ -169,7 +169,7 @@ impl RewardHandler {
         for &id in ids {
             if !self.core.is_loaded(id) {
                 if !self.cache.autoload || self.dataset.is_none() {
-                    return Err(Error::scene_not_loaded(id));
+                    return Err(foundobj_scoring::Error::scene_not_loaded(id).into());
                 }
                 let _loading = self.loading.lock().await;
                 if !self.core.is_loaded(id) {

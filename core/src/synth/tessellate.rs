@@ -8,6 +8,7 @@ use rand_distr::StandardNormal;
 
 use super::furniture::u;
 use super::geometry::{Aabb, MeshBuilder, Pose, Shape, Tag};
+use super::objects::raycast::{cross, norm, sub};
 use super::room::{Layout, object_spacing};
 use super::{RoomParams, SynthObject, SynthRoom};
 use crate::Mesh;
@@ -70,22 +71,6 @@ impl SolidGrid {
         let y = Self::idx(p[1], self.cell, self.ny);
         &self.cells[y * self.nx + x]
     }
-}
-
-fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn norm(a: [f32; 3]) -> f32 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
 /// The room's surfaces before anything is hidden: the mesh, the instances (floor, walls,

@@ -21,7 +21,7 @@ use pb::reward_request::Call;
 use rand::{Rng, SeedableRng};
 use tonic::Code;
 
-use super::{draw_candidates, percentile, sibling};
+use super::{draw_candidates, percentile, scene_or_first, sibling};
 
 /// Arguments of `bench load`.
 #[derive(clap::Args, Debug)]
@@ -399,14 +399,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
         .parse()
         .map_err(|e| anyhow::anyhow!("--rule: {e}"))?;
     let ds = Dataset::open(&args.dataset)?;
-    let scene_id = match &args.scene {
-        Some(s) => s.clone(),
-        None => ds
-            .scene_names()
-            .into_iter()
-            .next()
-            .context("the dataset has no scenes")?,
-    };
+    let scene_id = scene_or_first(&ds, args.scene.as_deref())?;
     let scene = ds.load_scene(&scene_id)?;
     let num_superpoints = scene.num_superpoints() as u32;
     let candidates = draw_candidates(&scene, 4096, 4, args.seed);

@@ -37,6 +37,18 @@ pub enum Command {
 
 use foundobj_process::Transport;
 
+/// `scene`, or the dataset's first scene when none is named.
+pub fn scene_or_first(ds: &Dataset, scene: Option<&str>) -> anyhow::Result<String> {
+    match scene {
+        Some(s) => Ok(s.to_string()),
+        None => ds
+            .scene_names()
+            .into_iter()
+            .next()
+            .context("the dataset has no scenes"),
+    }
+}
+
 /// The binary `name` beside this executable (`reward-server`, `learner`, `actor`).
 pub fn sibling(name: &str) -> anyhow::Result<std::path::PathBuf> {
     let exe = std::env::current_exe().context("locating the foundobj executable")?;
@@ -145,14 +157,7 @@ fn reward(args: RewardArgs) -> anyhow::Result<()> {
         );
     }
     let ds = Dataset::open(&args.dataset)?;
-    let scene_id = match &args.scene {
-        Some(s) => s.clone(),
-        None => ds
-            .scene_names()
-            .into_iter()
-            .next()
-            .context("the dataset has no scenes")?,
-    };
+    let scene_id = scene_or_first(&ds, args.scene.as_deref())?;
     let scene = ds.load_scene(&scene_id)?;
     let total = args.warmup + args.requests;
     let sets = draw_candidates(&scene, total * args.batch, args.candidate_size, args.seed);
