@@ -4,6 +4,7 @@
 pub mod atomic;
 pub mod baseline;
 pub mod colour;
+pub mod config_file;
 pub mod csr;
 pub mod cutcost;
 pub mod dataset;

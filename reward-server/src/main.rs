@@ -8,11 +8,11 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::builder::TypedValueParser;
 use clap::{Parser, ValueEnum};
+use foundobj_core::config_file::ConfigText;
 use foundobj_core::cutcost::CutCostConfig;
 use foundobj_core::dataset::Dataset;
 use foundobj_process::LogFormat;
 use foundobj_scoring::{RewardRule, ScoringConfig, ScoringCore};
-use foundobj_training::run_config::{self, Section};
 use reward_server::batching::BatchConfig;
 use reward_server::handler::{Limits, RewardHandler, SceneCache};
 use reward_server::metrics::Metrics;
@@ -111,8 +111,8 @@ enum Variant {
 fn scoring_config(args: &Args) -> anyhow::Result<ScoringConfig> {
     // A run's config.toml (its `[reward]` section) or bare `ScoringConfig` fields.
     let mut config: ScoringConfig = match &args.config {
-        Some(path) => run_config::read(path, Section::Reward)?
-            .reward
+        Some(path) => ConfigText::read(path)?
+            .section::<ScoringConfig>("reward", true)?
             .unwrap_or_default(),
         None => ScoringConfig::default(),
     };

@@ -6,43 +6,18 @@
 //! A file may leave anything out (its defaults fill in, [`ConfigFile`]); a file of bare
 //! `[train]` or `[reward]` fields at top level (what `learner --config` and `reward-server
 //! --config` took before there was one file) still reads, as the section its reader names.
+//! The parsing itself is [`foundobj_core::config_file`]'s, which the reward server uses for
+//! its `[reward]` section alone.
 
 use std::path::{Path, PathBuf};
 
+pub use foundobj_core::config_file::ConfigError;
+use foundobj_core::config_file::ConfigText;
 use foundobj_scoring::{RewardRule, ScoringConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::run_dir::RunDir;
-
-/// Why a configuration file cannot be used. Every variant names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file cannot be read.
-    #[error("reading {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// The file is not TOML, or not a configuration (an unknown key, a wrong type, …).
-    #[error("{path}: invalid configuration: {message}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong, and where.
-        message: String,
-    },
-    /// The file parses but a value is out of range.
-    #[error("{path}: {message}")]
-    Value {
-        /// The file.
-        path: PathBuf,
-        /// Which value, and why.
-        message: String,
-    },
-}
 
 /// The run's config.toml, every default filled in.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -141,41 +116,25 @@ pub enum Section {
 /// Reads the configuration file at `path`: a run's config.toml (any of `dataset`, `[train]`,
 /// `[reward]`), or bare fields of `bare`'s section.
 pub fn read(path: &Path, bare: Section) -> Result<ConfigFile, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse(&text, bare).map_err(|message| ConfigError::Invalid {
-        path: path.to_path_buf(),
-        message,
-    })
+    of_text(&ConfigText::read(path)?, bare)
 }
 
-/// [`read`] of a text.
-pub fn parse(text: &str, bare: Section) -> std::result::Result<ConfigFile, String> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
-    let sectioned = ["dataset", "train", "reward"]
-        .iter()
-        .any(|k| table.contains_key(*k));
-    let rule_in = |t: Option<&toml::Value>| {
-        t.and_then(toml::Value::as_table)
-            .is_some_and(|r| r.contains_key("rule"))
-    };
-    if sectioned || table.is_empty() {
-        let mut file: ConfigFile = toml::from_str(text).map_err(|e| e.to_string())?;
-        file.sets_rule = rule_in(table.get("reward"));
+/// [`read`] of a text (errors name `origin`).
+pub fn parse(origin: &Path, text: &str, bare: Section) -> Result<ConfigFile, ConfigError> {
+    of_text(&ConfigText::parse(origin, text.to_string())?, bare)
+}
+
+fn of_text(text: &ConfigText, bare: Section) -> Result<ConfigFile, ConfigError> {
+    if text.is_sectioned() {
+        let mut file: ConfigFile = text.whole()?;
+        file.sets_rule = text.sets("reward", "rule", false);
         return Ok(file);
     }
-    Ok(match bare {
-        Section::Train => ConfigFile {
-            train: Some(toml::from_str(text).map_err(|e| e.to_string())?),
-            ..ConfigFile::default()
-        },
-        Section::Reward => ConfigFile {
-            reward: Some(toml::from_str(text).map_err(|e| e.to_string())?),
-            sets_rule: table.contains_key("rule"),
-            ..ConfigFile::default()
-        },
+    Ok(ConfigFile {
+        train: text.section("train", bare == Section::Train)?,
+        reward: text.section("reward", bare == Section::Reward)?,
+        sets_rule: text.sets("reward", "rule", bare == Section::Reward),
+        ..ConfigFile::default()
     })
 }
 
@@ -198,19 +157,24 @@ mod tests {
 
     #[test]
     fn sections_bare_fields_and_the_rule_flag() {
-        let f = parse("dataset = \"d\"\n[reward]\nrule = \"or\"\n", Section::Train).unwrap();
+        let f = parse(
+            Path::new("t.toml"),
+            "dataset = \"d\"\n[reward]\nrule = \"or\"\n",
+            Section::Train,
+        )
+        .unwrap();
         assert_eq!(f.dataset.as_deref(), Some(Path::new("d")));
         assert!(f.sets_rule);
         assert_eq!(f.reward.unwrap().rule, RewardRule::Or);
-        let f = parse("[train]\nseed = 3\n", Section::Reward).unwrap();
+        let f = parse(Path::new("t.toml"), "[train]\nseed = 3\n", Section::Reward).unwrap();
         assert!(!f.sets_rule);
         assert_eq!(f.train.unwrap().seed, 3);
-        let f = parse("seed = 4\n", Section::Train).unwrap();
+        let f = parse(Path::new("t.toml"), "seed = 4\n", Section::Train).unwrap();
         assert_eq!(f.train.unwrap().seed, 4);
-        let f = parse("rule = \"and\"\n", Section::Reward).unwrap();
+        let f = parse(Path::new("t.toml"), "rule = \"and\"\n", Section::Reward).unwrap();
         assert!(f.sets_rule);
         assert_eq!(f.reward.unwrap().rule, RewardRule::And);
-        let c = parse("", Section::Train)
+        let c = parse(Path::new("t.toml"), "", Section::Train)
             .unwrap()
             .into_config(PathBuf::from("x"));
         assert_eq!(c.reward.rule, RewardRule::SemanticOnly);
@@ -218,9 +182,13 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = parse("[train]\nsede = 3\n", Section::Train).unwrap_err();
+        let e = parse(Path::new("t.toml"), "[train]\nsede = 3\n", Section::Train)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sede"), "{e}");
-        let e = parse("bogus = 1\n", Section::Reward).unwrap_err();
+        let e = parse(Path::new("t.toml"), "bogus = 1\n", Section::Reward)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bogus"), "{e}");
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.toml");
