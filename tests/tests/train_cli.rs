@@ -102,6 +102,34 @@ fn label_free_resumable_and_exportable() {
     assert!(cell(&metrics_b, 3).is_empty(), "no AP without gt/");
     assert!(run_a.join("eval.json").is_file() && !run_b.join("eval.json").exists());
     assert!(run_a.join("plots/success.png").is_file());
+    // The reward diagnostics (evaluation only): every iteration with gt/, never without, and
+    // every other column the same either way (they change nothing in training).
+    let column = |text: &str, name: &str| -> Vec<String> {
+        let i = header.iter().position(|c| *c == name).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(i).unwrap().to_string())
+            .collect()
+    };
+    for name in ["accepted_geometric", "accepted_semantic", "accepted_both"] {
+        assert!(
+            column(&metrics, name).iter().all(|v| !v.is_empty()),
+            "{name}"
+        );
+        assert!(
+            column(&metrics_b, name).iter().all(String::is_empty),
+            "{name}"
+        );
+    }
+    for name in ["success_rate", "loss", "pseudo_masks", "candidates_scored"] {
+        assert_eq!(column(&metrics, name), column(&metrics_b, name), "{name}");
+    }
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_a.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(eval["reward"]["iterations"], 3, "{eval}");
+    assert!(
+        run_a.join("plots/reward.png").is_file() || eval["reward"]["precision50"]["all"].is_null()
+    );
 
     // Resume to 5 iterations: rows 1..5, checkpoint at 5.
     foundobj(&[

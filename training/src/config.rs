@@ -34,6 +34,10 @@ pub struct TrainConfig {
     /// Evaluate the pseudo masks against `gt/` after iteration 1, every this many iterations
     /// and at the end (0 = only at the end). Evaluation never feeds back into training.
     pub eval_every: u64,
+    /// Measure the reward against `gt/` every iteration (precision and recall of the accepted
+    /// regions per path, `metrics.csv`'s `reward_*`, `accepted_*` and `precision50_*`
+    /// columns; [`crate::diagnostics`]). Evaluation only: it never feeds back into training.
+    pub diagnostics: bool,
     /// Stop after this much training time, seconds (0 = no limit; `iterations` still caps).
     pub max_seconds: f64,
     /// libtorch intra-op threads (0 = libtorch's default).
@@ -71,6 +75,7 @@ impl Default for TrainConfig {
             split: String::new(),
             checkpoint_every: 10,
             eval_every: 0,
+            diagnostics: true,
             max_seconds: 0.0,
             threads: 0,
             max_policy_lag: 1,

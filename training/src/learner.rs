@@ -37,6 +37,7 @@ use tch::{Device, Tensor};
 use crate::auxiliary::{LabelledEdges, edge_loss, labelled_edges};
 use crate::checkpoint::{CheckpointState, Checkpoints};
 use crate::config::{TrainConfig, mix, training_scenes};
+use crate::diagnostics::{RewardDiagnostics, RewardSummary, SceneObjects};
 use crate::error::{Result, TrainingError};
 use crate::memory::Memories;
 use crate::metrics::{MetricsLog, MetricsRow};
@@ -62,6 +63,10 @@ pub struct PseudoEval {
     pub pseudo: EvalResult,
     /// The agent's masks only.
     pub agent: EvalResult,
+    /// How right the reward was over the run (accepted regions against GT objects;
+    /// [`crate::diagnostics`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reward: Option<RewardSummary>,
 }
 
 /// The var-store prefix of the policy parameters (what actors receive).
@@ -164,6 +169,9 @@ pub struct Learner<'a> {
     elapsed_s: f64,
     last_finish: Instant,
     gt: Option<Vec<(usize, Vec<u32>)>>,
+    /// The GT objects of every training scene (evaluation only, [`crate::diagnostics`]);
+    /// loaded on first use.
+    objects: Option<Vec<Option<SceneObjects>>>,
 }
 
 impl<'a> Learner<'a> {
@@ -265,6 +273,7 @@ impl<'a> Learner<'a> {
             elapsed_s,
             last_finish: Instant::now(),
             gt: None,
+            objects: None,
         })
     }
 
@@ -442,6 +451,7 @@ impl<'a> Learner<'a> {
         let update_s = update_start.elapsed().as_secs_f64();
 
         let new_masks = self.collect_pseudo_masks(&batch.trajectories, &picks, it)?;
+        let diagnostics = self.diagnose(&batch.trajectories, &picks)?;
         let seconds = self.last_finish.elapsed().as_secs_f64();
         self.last_finish = Instant::now();
         self.elapsed_s += seconds;
@@ -477,6 +487,11 @@ impl<'a> Learner<'a> {
             row.set("entropy_merge", stats.entropy_merge);
             row.set("clip_fraction", stats.clip_fraction);
             row.set("approx_kl", stats.approx_kl);
+        }
+        if let Some(d) = &diagnostics {
+            for (column, value) in d.columns() {
+                row.set(&column, value);
+            }
         }
         row.set("pseudo_new", new_masks as f64);
         row.set("pseudo_masks", masks as f64);
@@ -540,6 +555,35 @@ impl<'a> Learner<'a> {
                 .added;
         }
         Ok(new_masks)
+    }
+
+    /// The reward's precision and recall this iteration against the GT objects of the picked
+    /// scenes (`None` when none of them has GT). Evaluation only: reads `gt/`, changes nothing.
+    fn diagnose(
+        &mut self,
+        trajectories: &[Trajectory],
+        picks: &[usize],
+    ) -> Result<Option<RewardDiagnostics>> {
+        if !self.config.diagnostics {
+            return Ok(None);
+        }
+        if self.objects.is_none() {
+            let mut objects = Vec::with_capacity(self.scenes.len());
+            for s in &self.scenes {
+                objects.push(match self.dataset.gt_path(&s.name) {
+                    Some(path) => Some(SceneObjects::new(&read_gt(&path)?)),
+                    None => None,
+                });
+            }
+            self.objects = Some(objects);
+        }
+        let all = self.objects.as_ref().expect("filled above");
+        let objects: Vec<Option<&SceneObjects>> = picks.iter().map(|&s| all[s].as_ref()).collect();
+        if objects.iter().all(Option::is_none) {
+            return Ok(None);
+        }
+        let scenes: Vec<&Scene> = picks.iter().map(|&s| &self.scenes[s]).collect();
+        Ok(Some(RewardDiagnostics::of(trajectories, &scenes, &objects)))
     }
 
     /// Saves a checkpoint now.
@@ -609,6 +653,7 @@ impl<'a> Learner<'a> {
             scenes: gt.len(),
             pseudo: eval_set(MaskSet::AgentAndNcut)?,
             agent: eval_set(MaskSet::Agent)?,
+            reward: crate::diagnostics::summarise(self.metrics.rows()),
         }))
     }
 

@@ -11,6 +11,7 @@ pub mod auxiliary;
 pub mod checkpoint;
 pub mod config;
 pub mod dedup;
+pub mod diagnostics;
 pub mod error;
 pub mod gae;
 pub mod inference;

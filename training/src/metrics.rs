@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Result, TrainingError};
 
 /// The columns of `metrics.csv`, in order.
-pub const COLUMNS: [&str; 42] = [
+pub const COLUMNS: [&str; 51] = [
     "iteration",
     "elapsed_s",
     "scenes",
@@ -42,6 +42,15 @@ pub const COLUMNS: [&str; 42] = [
     "agent_ap",
     "agent_ap50",
     "agent_ap25",
+    "reward_precision50",
+    "reward_precision25",
+    "reward_recall50",
+    "accepted_geometric",
+    "precision50_geometric",
+    "accepted_semantic",
+    "precision50_semantic",
+    "accepted_both",
+    "precision50_both",
     "lag_min",
     "lag_mean",
     "lag_max",

@@ -14,7 +14,7 @@ use crate::error::{Result, TrainingError};
 use crate::metrics::MetricsRow;
 
 /// The plots: file stem, title, and the columns drawn in it.
-pub const PLOTS: [(&str, &str, &[&str]); 7] = [
+pub const PLOTS: [(&str, &str, &[&str]); 8] = [
     (
         "success",
         "trajectory success rate (against the banks; at the default threshold)",
@@ -49,6 +49,18 @@ pub const PLOTS: [(&str, &str, &[&str]); 7] = [
             "pseudo_ap25",
             "agent_ap",
             "agent_ap50",
+        ],
+    ),
+    (
+        "reward",
+        "reward precision (IoU 0.5 per path, 0.25) and recall (IoU 0.5), against gt/",
+        &[
+            "reward_precision50",
+            "reward_precision25",
+            "reward_recall50",
+            "precision50_geometric",
+            "precision50_semantic",
+            "precision50_both",
         ],
     ),
     (
