@@ -69,14 +69,9 @@ impl Error {
 }
 
 impl From<foundobj_core::Error> for Error {
+    /// Scene data errors as the scoring core classes them.
     fn from(e: foundobj_core::Error) -> Self {
-        match e {
-            foundobj_core::Error::InvalidArgument(m) => Error::InvalidArgument(m),
-            foundobj_core::Error::InvalidArray { .. } | foundobj_core::Error::Format { .. } => {
-                Error::InvalidArgument(e.to_string())
-            }
-            foundobj_core::Error::Io { .. } => Error::Internal(e.to_string()),
-        }
+        foundobj_scoring::Error::from(e).into()
     }
 }
 

@@ -568,12 +568,10 @@ impl<'a> Learner<'a> {
             return Ok(None);
         }
         if self.objects.is_none() {
-            let mut objects = Vec::with_capacity(self.scenes.len());
-            for s in &self.scenes {
-                objects.push(match self.dataset.gt_path(&s.name) {
-                    Some(path) => Some(SceneObjects::new(&read_gt(&path)?)),
-                    None => None,
-                });
+            self.load_gt()?;
+            let mut objects: Vec<Option<SceneObjects>> = vec![None; self.scenes.len()];
+            for (i, labels) in self.gt.as_ref().expect("loaded above") {
+                objects[*i] = Some(SceneObjects::new(labels));
             }
             self.objects = Some(objects);
         }
@@ -620,9 +618,8 @@ impl<'a> Learner<'a> {
         Ok(result)
     }
 
-    /// Class-agnostic AP of the stored pseudo masks on the training scenes that have GT
-    /// (`None` when none has). Reads `gt/` — evaluation only.
-    pub fn evaluate(&mut self) -> Result<Option<PseudoEval>> {
+    /// Reads `gt/` of every training scene that has it, once (evaluation and diagnostics only).
+    fn load_gt(&mut self) -> Result<()> {
         if self.gt.is_none() {
             let mut gt = Vec::new();
             for (i, s) in self.scenes.iter().enumerate() {
@@ -632,7 +629,14 @@ impl<'a> Learner<'a> {
             }
             self.gt = Some(gt);
         }
-        let gt = self.gt.as_ref().expect("filled above");
+        Ok(())
+    }
+
+    /// Class-agnostic AP of the stored pseudo masks on the training scenes that have GT
+    /// (`None` when none has). Reads `gt/` — evaluation only.
+    pub fn evaluate(&mut self) -> Result<Option<PseudoEval>> {
+        self.load_gt()?;
+        let gt = self.gt.as_ref().expect("loaded above");
         if gt.is_empty() {
             return Ok(None);
         }

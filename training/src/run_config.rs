@@ -139,7 +139,8 @@ fn of_text(text: &ConfigText, bare: Section) -> Result<ConfigFile, ConfigError> 
 }
 
 /// [`read`], then every value checked ([`RunConfig::validate`]): what `foundobj config check`
-/// runs. The dataset may be absent (the file is then checked with a placeholder).
+/// runs. A file that names no dataset is checked as it is: `validate` looks at the `[train]`
+/// and `[reward]` values, never at the dataset path.
 pub fn check(path: &Path, bare: Section) -> Result<RunConfig, ConfigError> {
     let file = read(path, bare)?;
     let dataset = file.dataset.clone().unwrap_or_default();
