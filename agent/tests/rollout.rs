@@ -5,7 +5,7 @@ use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig, RolloutScene, 
 use foundobj_core::Scene;
 use foundobj_core::csr::Csr;
 use foundobj_models::policy::{PolicyConfig, PolicyNet, bernoulli_log_prob, categorical_log_prob};
-use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError};
+use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, SceneBank, ScoreError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::Mutex;
@@ -59,7 +59,11 @@ struct AtLeastThree {
 }
 
 impl RewardScorer for AtLeastThree {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        _banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>> {
         self.seen.lock().unwrap().extend_from_slice(candidates);
         candidates
             .iter()

@@ -163,6 +163,26 @@ pub fn superpoint_graphs(
     })
 }
 
+/// The distance adjacency alone, at `radius` (the paper variant's cut cost uses 0.1 m, the
+/// prepared scenes carry 0.05 m): superpoints `A ~ B` iff some point of A and some point of B
+/// lie within `radius`. Rows sorted ascending, no diagonal, symmetric.
+pub fn distance_adjacency(
+    xyz: &[[f32; 3]],
+    superpoint: &[u32],
+    k: usize,
+    radius: f32,
+    boundary_knn: usize,
+) -> Result<Csr> {
+    if boundary_knn == 0 || radius.is_nan() || radius <= 0.0 {
+        return Err(Error::invalid(format!(
+            "distance adjacency: radius {radius} and boundary_knn {boundary_knn} must be positive"
+        )));
+    }
+    let cloud = Cloud::new(xyz, superpoint, k)?;
+    let flags = cloud.boundary(boundary_knn, radius);
+    Ok(Csr::from_rows(&adjacency_rows(&cloud, &flags, radius)))
+}
+
 fn contact_rows(
     cloud: &Cloud<'_>,
     flags: &[(bool, bool)],
@@ -280,6 +300,22 @@ mod tests {
         let (xyz, sp) = three_patches(0.2);
         let g = superpoint_graphs(&xyz, &sp, 3, &NeighbourParams::default()).unwrap();
         assert!(g.neighbours.row(0).is_empty());
+    }
+
+    #[test]
+    fn the_distance_adjacency_reaches_as_far_as_its_radius() {
+        // A 6 cm gap: not adjacent at 5 cm, adjacent at the paper's 10 cm.
+        let (xyz, sp) = three_patches(0.06 - 0.02);
+        let near = distance_adjacency(&xyz, &sp, 3, 0.05, 30).unwrap();
+        assert!(near.row(0).is_empty());
+        let far = distance_adjacency(&xyz, &sp, 3, 0.1, 30).unwrap();
+        assert_eq!(far.row(0), &[1]);
+        assert_eq!(far.row(1), &[0]);
+        assert!(far.row(2).is_empty());
+        // At the graphs' own radius it is their adjacency.
+        let g = superpoint_graphs(&xyz, &sp, 3, &NeighbourParams::default()).unwrap();
+        assert_eq!(near, g.adjacency);
+        assert!(distance_adjacency(&xyz, &sp, 3, 0.0, 30).is_err());
     }
 
     #[test]

@@ -3,7 +3,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use foundobj_core::cutcost::{
-    AffinityGraph, BankEntry, BankSnapshot, CostBank, CutCostConfig, CutCostVariant,
+    AffinityGraph, BankEntry, BankSnapshot, CostBank, CutCostConfig, CutCostVariant, StoreBank,
+    StoreMask,
 };
 use foundobj_core::{Csr, Features};
 use proptest::prelude::*;
@@ -293,6 +294,82 @@ fn path(k: usize, config: &CutCostConfig) -> AffinityGraph {
         .collect();
     let features = Features::new(k, 2, vec![1.0; 2 * k]).unwrap();
     AffinityGraph::build(&features, &Csr::from_rows(&rows), &vec![true; k], config).unwrap()
+}
+
+fn store(regions: &[(&[u32], f64)], store_masks: usize) -> StoreBank {
+    StoreBank {
+        masks: regions
+            .iter()
+            .map(|(r, s)| StoreMask {
+                region: r.to_vec(),
+                score: *s,
+            })
+            .collect(),
+        store_masks,
+    }
+}
+
+#[test]
+fn a_bank_fed_from_the_store_tightens_only_when_the_store_holds_exactly_bank_size_masks() {
+    let config = CutCostConfig {
+        bank_size: 2,
+        ..CutCostConfig::official()
+    };
+    let graph = path(12, &config);
+    // Costs on the path: a 2-run in the middle cuts 2 edges of vol 4 → 0.5; a 4-run at the
+    // end cuts 1 edge of vol 7 → 1/7.
+    let masks: &[(&[u32], f64)] = &[(&[0, 1, 2, 3], 0.9), (&[8, 9, 10, 11], 0.8)];
+    let full = CostBank::from_store(config.clone(), &graph, &store(masks, 2)).unwrap();
+    let tight = full.threshold(&graph).unwrap();
+    assert!((tight - 1.0 / 7.0).abs() < 1e-9, "{tight}");
+    // A store that also holds a non-semantic mask keeps the default bar (the reference counts
+    // every stored mask).
+    let mixed = CostBank::from_store(config.clone(), &graph, &store(masks, 3)).unwrap();
+    assert_eq!(mixed.threshold(&graph).unwrap(), 0.5);
+    // Judging changes nothing.
+    let before = full.snapshot();
+    let v = full.assess_batch(&graph, &[vec![5u32, 6]]).unwrap();
+    assert!(!v[0].ok && !v[0].entered_bank);
+    assert_eq!(full.snapshot(), before);
+    assert_eq!(before.store_masks, Some(2));
+    // The best masks by score, at most bank_size.
+    let three: &[(&[u32], f64)] = &[(&[0, 1, 2], 0.1), (&[3, 4, 5], 0.7), (&[6, 7, 8], 0.4)];
+    let bank = CostBank::from_store(config.clone(), &graph, &store(three, 3)).unwrap();
+    let scores: Vec<f64> = bank.entries().iter().map(|e| e.score).collect();
+    assert_eq!(scores, vec![0.7, 0.4]);
+    // A mask out of range is refused with its index.
+    let bad: &[(&[u32], f64)] = &[(&[0, 1], 0.5), (&[99], 0.5)];
+    let e = CostBank::from_store(config, &graph, &store(bad, 2)).unwrap_err();
+    assert!(e.to_string().contains("mask 1"), "{e}");
+}
+
+#[test]
+fn a_paper_bank_fed_from_the_store_rewards_what_would_be_in_it() {
+    let config = CutCostConfig {
+        bank_size: 2,
+        ..CutCostConfig::paper()
+    };
+    let graph = path(12, &config);
+    let masks: &[(&[u32], f64)] = &[(&[0, 1, 2, 3], 0.5), (&[5, 6], 0.5), (&[8, 9, 10, 11], 0.5)];
+    let bank = CostBank::from_store(config.clone(), &graph, &store(masks, 3)).unwrap();
+    // The two lowest costs are kept: the end runs.
+    let regions: Vec<Vec<u32>> = bank.entries().into_iter().map(|e| e.region).collect();
+    assert_eq!(regions, vec![vec![0, 1, 2, 3], vec![8, 9, 10, 11]]);
+    let bar = bank.threshold(&graph).unwrap();
+    let v = bank
+        .assess_batch(
+            &graph,
+            &[vec![0u32, 1, 2, 3], vec![0, 1, 2, 3, 4], vec![5, 6]],
+        )
+        .unwrap();
+    // Stored → ok; a lower cost than the bar → ok; a higher one → not.
+    assert!(v[0].ok);
+    assert!(v[1].cost < bar && v[1].ok);
+    assert!(v[2].cost > bar && !v[2].ok);
+    assert_eq!(bank.len(), 2, "judging inserts nothing");
+    // Not full: everything that is not degenerate would enter.
+    let half = CostBank::from_store(config, &graph, &store(&masks[..1], 1)).unwrap();
+    assert!(half.assess_batch(&graph, &[vec![5u32, 6]]).unwrap()[0].ok);
 }
 
 #[test]

@@ -14,7 +14,7 @@ use foundobj_security::{AuthChannel, ClientSecurity};
 use crate::convert;
 use crate::error::{Error, Result};
 use crate::shm::{ShmClient, parse_address};
-use foundobj_scoring::{Candidate, ScoreResult};
+use foundobj_scoring::{Candidate, SceneBank, ScoreResult};
 
 /// A connected client.
 #[derive(Debug, Clone)]
@@ -110,6 +110,15 @@ impl RewardClient {
 
     /// Score, as the core's types.
     pub async fn score(&mut self, candidates: &[Candidate]) -> Result<Vec<ScoreResult>> {
+        self.score_with_banks(candidates, &[]).await
+    }
+
+    /// Score with the banks the caller brings ([`SceneBank`]), as the core's types.
+    pub async fn score_with_banks(
+        &mut self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Result<Vec<ScoreResult>> {
         let request = pb::ScoreRequest {
             candidates: candidates
                 .iter()
@@ -118,6 +127,7 @@ impl RewardClient {
                     superpoints: c.superpoints.clone(),
                 })
                 .collect(),
+            banks: banks.iter().map(convert::scene_bank).collect(),
         };
         match self.call(Call::Score(request)).await? {
             Reply::Score(r) => Ok(r.results.iter().map(convert::result_back).collect()),

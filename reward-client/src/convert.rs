@@ -1,6 +1,6 @@
 //! Conversions between the `foundobj.v1` messages and the scoring core's types.
 
-use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
+use foundobj_core::cutcost::{BankSnapshot, CutCostVariant, StoreBank, StoreMask};
 use foundobj_core::neighbours::{NeighbourParams, superpoint_graphs};
 use foundobj_core::{Csr, Features, Scene};
 pub use foundobj_proto::arrays::{f32_bytes, u32_bytes};
@@ -8,7 +8,7 @@ use foundobj_proto::arrays::{f32_values, u32_values};
 use foundobj_proto::v1 as pb;
 
 use crate::error::{Error, Result};
-use foundobj_scoring::{Candidate, Gate, SceneInfo, ScoreResult};
+use foundobj_scoring::{Candidate, Gate, SceneBank, SceneInfo, ScoreResult};
 
 /// A scene info message.
 pub fn scene_info(info: &SceneInfo) -> pb::SceneInfo {
@@ -34,6 +34,47 @@ pub fn candidates(request: &pb::ScoreRequest) -> Vec<Candidate> {
             superpoints: c.superpoints.clone(),
         })
         .collect()
+}
+
+/// The banks a score request brings.
+pub fn scene_banks(request: &pb::ScoreRequest) -> Vec<SceneBank> {
+    request.banks.iter().map(scene_bank_back).collect()
+}
+
+/// A brought bank as its message.
+pub fn scene_bank(b: &SceneBank) -> pb::SceneBank {
+    pb::SceneBank {
+        scene_id: b.scene.clone(),
+        masks: b
+            .bank
+            .masks
+            .iter()
+            .map(|m| pb::BankEntry {
+                superpoints: m.region.clone(),
+                cost: 0.0,
+                score: m.score,
+            })
+            .collect(),
+        store_masks: b.bank.store_masks as u32,
+    }
+}
+
+/// A brought bank from its message.
+pub fn scene_bank_back(b: &pb::SceneBank) -> SceneBank {
+    SceneBank {
+        scene: b.scene_id.clone(),
+        bank: StoreBank {
+            masks: b
+                .masks
+                .iter()
+                .map(|m| StoreMask {
+                    region: m.superpoints.clone(),
+                    score: m.score,
+                })
+                .collect(),
+            store_masks: b.store_masks as usize,
+        },
+    }
 }
 
 fn gate(g: Option<Gate>) -> pb::Gate {

@@ -6,7 +6,9 @@ use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
 
 use foundobj_proto::v1 as pb;
-use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError, ScoreResult};
+use foundobj_scoring::{
+    Candidate, RewardScorer, RewardVerdict, SceneBank, ScoreError, ScoreResult,
+};
 
 use crate::client::RewardClient;
 use crate::error::Error;
@@ -41,6 +43,7 @@ impl RemoteScorer {
         mut client: RewardClient,
         scene: &str,
         batch: &[Candidate],
+        banks: &[SceneBank],
     ) -> Result<Vec<ScoreResult>, ScoreError> {
         let key = (endpoint.to_string(), scene.to_string());
         let lock = || self.loaded.lock().unwrap_or_else(|e| e.into_inner());
@@ -55,7 +58,7 @@ impl RemoteScorer {
                     .map_err(context)?;
                 lock().insert(key.clone());
             }
-            match self.runtime.block_on(client.score(batch)) {
+            match self.runtime.block_on(client.score_with_banks(batch, banks)) {
                 Err(Error::NotFound(_)) if attempt == 0 => {
                     lock().remove(&key);
                 }
@@ -85,7 +88,11 @@ impl From<Error> for ScoreError {
 }
 
 impl RewardScorer for RemoteScorer {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>> {
         // One call per scene, to the server that owns it; answers in candidate order.
         let mut out: Vec<Result<RewardVerdict, ScoreError>> =
             vec![Err(ScoreError::Unavailable("not scored".to_string())); candidates.len()];
@@ -97,11 +104,14 @@ impl RewardScorer for RemoteScorer {
                 .filter(|&i| candidates[i].scene == scene)
                 .collect();
             let batch: Vec<Candidate> = which.iter().map(|&i| candidates[i].clone()).collect();
-            let result = self
-                .pool
-                .route(scene)
-                .map_err(ScoreError::from)
-                .and_then(|(endpoint, client)| self.score_at(&endpoint, client, scene, &batch));
+            let bank: Vec<SceneBank> = banks.iter().filter(|b| b.scene == scene).cloned().collect();
+            let result =
+                self.pool
+                    .route(scene)
+                    .map_err(ScoreError::from)
+                    .and_then(|(endpoint, client)| {
+                        self.score_at(&endpoint, client, scene, &batch, &bank)
+                    });
             match result {
                 Ok(results) if results.len() == which.len() => {
                     for (&i, r) in which.iter().zip(&results) {

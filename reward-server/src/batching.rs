@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 
 use crate::metrics::Metrics;
+use foundobj_core::cutcost::StoreBank;
 use foundobj_reward_client::error::{Error, Result};
-use foundobj_scoring::{Candidate, ScoreResult, ScoringCore};
+use foundobj_scoring::{Candidate, SceneBank, ScoreResult, ScoringCore};
 
 /// Limits of the batcher.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,6 +39,8 @@ impl Default for BatchConfig {
 
 struct Job {
     candidates: Vec<Candidate>,
+    /// The banks the request brought.
+    banks: Vec<SceneBank>,
     reply: oneshot::Sender<Vec<Result<ScoreResult>>>,
 }
 
@@ -78,11 +81,20 @@ impl Batcher {
         })
     }
 
-    /// Scores `candidates` in the next batch; one result per candidate, in order.
-    pub async fn score(&self, candidates: Vec<Candidate>) -> Result<Vec<Result<ScoreResult>>> {
+    /// Scores `candidates` in the next batch, those of a scene in `banks` against the bank
+    /// brought for it; one result per candidate, in order.
+    pub async fn score(
+        &self,
+        candidates: Vec<Candidate>,
+        banks: Vec<SceneBank>,
+    ) -> Result<Vec<Result<ScoreResult>>> {
         let queue = lock(&self.queue).clone().ok_or(Error::ShuttingDown)?;
         let (reply, rx) = oneshot::channel();
-        match queue.try_send(Job { candidates, reply }) {
+        match queue.try_send(Job {
+            candidates,
+            banks,
+            reply,
+        }) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => {
                 return Err(Error::ResourceExhausted(
@@ -142,7 +154,22 @@ fn run(core: &ScoringCore, config: &BatchConfig, rx: &Receiver<Job>, metrics: &M
             .iter_mut()
             .flat_map(|j| std::mem::take(&mut j.candidates))
             .collect();
-        let mut results = core.score(&all).into_iter().map(|r| r.map_err(Error::from));
+        // Each candidate's brought bank, from its own request.
+        let mut banks: Vec<Option<&StoreBank>> = Vec::with_capacity(all.len());
+        let mut at = 0;
+        for (job, &size) in jobs.iter().zip(&sizes) {
+            for c in &all[at..at + size] {
+                banks.push(
+                    job.banks
+                        .iter()
+                        .find(|b| b.scene == c.scene)
+                        .map(|b| &b.bank),
+                );
+            }
+            at += size;
+        }
+        let scored = core.score_banked(&all, &banks);
+        let mut results = scored.into_iter().map(|r| r.map_err(Error::from));
         for (job, size) in jobs.into_iter().zip(sizes) {
             // A caller that went away simply does not get its answer.
             let _ = job.reply.send(results.by_ref().take(size).collect());

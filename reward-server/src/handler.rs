@@ -342,8 +342,12 @@ impl RewardHandler {
         self.use_scenes(&ids).await?;
         let candidates = convert::candidates(&r);
         self.core.check(&candidates)?;
+        let banks = convert::scene_banks(&r);
+        for (i, b) in banks.iter().enumerate() {
+            checked_id(&b.scene, &format!("bank {i}"))?;
+        }
         let n = candidates.len();
-        let results = self.batcher.score(candidates).await?;
+        let results = self.batcher.score(candidates, banks).await?;
         self.metrics.observe_candidates(transport, n);
         let mut out = Vec::with_capacity(n);
         for (i, (r, c)) in results.into_iter().zip(&r.candidates).enumerate() {

@@ -93,6 +93,47 @@ fn every_rule_combines_the_paths_that_ran() {
 }
 
 #[test]
+fn the_centre_field_runs_once_per_distinct_candidate() {
+    let sets = common::windows();
+    let cached = core(RewardRule::GeometricOnly);
+    cached.load_scene("a", common::scene("a", true)).unwrap();
+    let fresh = ScoringCore::with_center_field(
+        ScoringConfig {
+            rule: RewardRule::GeometricOnly,
+            geometric_cache: 0,
+            ..Default::default()
+        },
+        network(),
+    )
+    .unwrap();
+    fresh.load_scene("a", common::scene("a", true)).unwrap();
+    let geometric = |c: &ScoringCore, sets: &[Vec<u32>]| -> Vec<_> {
+        c.score(&cands(sets))
+            .into_iter()
+            .map(|r| r.unwrap().evidence.geometric)
+            .collect()
+    };
+    // Every set twice in one call (the second copy reversed: the same set), then again.
+    let twice: Vec<Vec<u32>> = sets
+        .iter()
+        .cloned()
+        .chain(sets.iter().map(|s| s.iter().rev().copied().collect()))
+        .collect();
+    let expected = geometric(&fresh, &twice);
+    assert_eq!(geometric(&cached, &twice), expected);
+    let (copied, ran) = cached.geometric_counts();
+    assert_eq!(ran, sets.len() as u64, "one forward per distinct set");
+    assert_eq!(copied, sets.len() as u64);
+    assert_eq!(geometric(&cached, &sets), expected[..sets.len()]);
+    assert_eq!(cached.geometric_counts(), (2 * sets.len() as u64, ran));
+    // A scene replaced under the same id is a new scene to the cache.
+    cached.load_scene("a", common::scene("a", true)).unwrap();
+    geometric(&cached, &sets[..1]);
+    assert_eq!(cached.geometric_counts().1, ran + 1);
+    assert_eq!(fresh.geometric_counts(), (0, 2 * sets.len() as u64));
+}
+
+#[test]
 fn candidates_too_large_for_the_centre_field_skip_it() {
     // The test scene's eligible candidates are under 6000 voxels: lower the gate instead.
     let narrow = ScoringCore::with_center_field(

@@ -2,9 +2,9 @@
 
 mod common;
 
-use foundobj_core::cutcost::CutCostConfig;
+use foundobj_core::cutcost::{CutCostConfig, StoreBank, StoreMask};
 use foundobj_scoring::Error;
-use foundobj_scoring::{Candidate, Gate, RewardRule, ScoringConfig, ScoringCore};
+use foundobj_scoring::{Candidate, Gate, RewardRule, SceneBank, ScoringConfig, ScoringCore};
 
 fn semantic_core(config: ScoringConfig) -> ScoringCore {
     let core = ScoringCore::new(ScoringConfig {
@@ -197,6 +197,81 @@ fn success_at_the_default_threshold_does_not_tighten_with_the_bank() {
         only_at_default > 0,
         "some regions pass the default bar but not the bank's"
     );
+}
+
+#[test]
+fn a_brought_bank_sets_the_bar_and_no_bank_of_the_core_changes() {
+    let core = semantic_core(Default::default());
+    let windows: Vec<Vec<u32>> = common::windows();
+    // What the windows cost against an empty bank.
+    let judged: Vec<(f64, bool)> = ScoringCore::score(
+        &semantic_core(ScoringConfig {
+            update_banks: false,
+            ..Default::default()
+        }),
+        &windows
+            .iter()
+            .map(|w| cand("a", w.clone()))
+            .collect::<Vec<_>>(),
+    )
+    .into_iter()
+    .map(|r| {
+        let s = r.unwrap().evidence.semantic.unwrap();
+        (s.cost, s.degenerate)
+    })
+    .collect();
+    let costs: Vec<f64> = judged.iter().map(|j| j.0).collect();
+    // A store of 20 windows, all semantic: the bar is their largest cost.
+    let chosen: Vec<usize> = (0..windows.len())
+        .filter(|&i| !judged[i].1)
+        .take(20)
+        .collect();
+    assert_eq!(chosen.len(), 20);
+    let stored: Vec<StoreMask> = chosen
+        .iter()
+        .map(|&i| StoreMask {
+            region: windows[i].clone(),
+            score: 0.5,
+        })
+        .collect();
+    let bar = chosen.iter().map(|&i| costs[i]).fold(f64::MIN, f64::max);
+    let brought = SceneBank {
+        scene: "a".into(),
+        bank: StoreBank {
+            masks: stored,
+            store_masks: 20,
+        },
+    };
+    let candidates: Vec<Candidate> = windows.iter().map(|w| cand("a", w.clone())).collect();
+    let results = core.score_with_banks(&candidates, std::slice::from_ref(&brought));
+    for (r, cost) in results.into_iter().zip(&costs) {
+        let s = r.unwrap().evidence.semantic.unwrap();
+        assert_eq!(s.threshold, bar);
+        assert_eq!(s.cost, *cost);
+        assert_eq!(s.pass, !s.degenerate && s.cost <= bar);
+        assert_eq!(s.bank_len, 20);
+    }
+    assert!(
+        core.bank("a").unwrap().entries.is_empty(),
+        "the core's own bank is untouched"
+    );
+    // A store with a non-semantic mask beside them keeps the default bar.
+    let mut mixed = brought.clone();
+    mixed.bank.store_masks = 21;
+    let r = core
+        .score_with_banks(&candidates[..1], &[mixed])
+        .remove(0)
+        .unwrap();
+    assert_eq!(r.evidence.semantic.unwrap().threshold, 0.5);
+    // A brought bank that names a superpoint the scene lacks is refused by name.
+    let mut bad = brought;
+    bad.bank.masks[3].region = vec![10_000];
+    let e = core
+        .score_with_banks(&candidates[..1], &[bad])
+        .remove(0)
+        .unwrap_err();
+    assert!(matches!(e, Error::InvalidArgument(_)), "{e}");
+    assert!(e.to_string().contains("mask 3"), "{e}");
 }
 
 #[test]

@@ -139,10 +139,15 @@ pub struct ScoringConfig {
     /// The semantic reward: affinity, cost and bank (official variant).
     pub cut_cost: CutCostConfig,
     /// Store successful semantic candidates in the scene's bank (official variant; the
-    /// paper variant's bank is updated by judging itself). Off = banks are read-only.
+    /// paper variant's bank is updated by judging itself). Off = banks are read-only, in both
+    /// variants. A request that brings its scene's bank never changes the scene's own.
     pub update_banks: bool,
     /// Largest number of superpoints one candidate may name (a request limit).
     pub max_candidate_superpoints: usize,
+    /// Geometric verdicts remembered by scene and superpoint set (65536): the centre field
+    /// runs once per distinct candidate, within a call and across calls; the memory is
+    /// emptied when full. 0 turns it off.
+    pub geometric_cache: usize,
 }
 
 impl Default for ScoringConfig {
@@ -156,6 +161,7 @@ impl Default for ScoringConfig {
             cut_cost: CutCostConfig::default(),
             update_banks: true,
             max_candidate_superpoints: 65_536,
+            geometric_cache: 65_536,
         }
     }
 }

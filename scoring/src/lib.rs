@@ -25,6 +25,6 @@ pub use eligibility::{Eligibility, Gate};
 pub use error::{Error, Result};
 pub use scene_state::{SceneInfo, SceneSource};
 pub use score::{
-    Candidate, Evidence, GeometricEvidence, ScoreResult, ScoringCore, SemanticEvidence,
+    Candidate, Evidence, GeometricEvidence, SceneBank, ScoreResult, ScoringCore, SemanticEvidence,
 };
-pub use verdict::{RewardScorer, RewardVerdict, ScoreError, pseudo_score};
+pub use verdict::{RewardScorer, RewardVerdict, ScoreError, WithBanks, pseudo_score};

@@ -4,7 +4,8 @@
 use std::sync::Mutex;
 
 use foundobj_core::Scene;
-use foundobj_core::cutcost::{AffinityGraph, CostBank};
+use foundobj_core::cutcost::{AffinityGraph, CostBank, PREPARED_ADJACENCY_RADIUS};
+use foundobj_core::neighbours::{NeighbourParams, distance_adjacency};
 use foundobj_core::superpoint_stats::SuperpointStats;
 use serde::{Deserialize, Serialize};
 
@@ -59,6 +60,9 @@ pub struct SceneInfo {
 #[derive(Debug)]
 pub(crate) struct LoadedScene {
     pub name: String,
+    /// Unique per build in this process: what the geometric cache keys a scene by, so that a
+    /// scene replaced under the same id never answers from the old one's entries.
+    pub generation: u64,
     pub num_points: usize,
     pub possible: Vec<bool>,
     /// Voxels of superpoint `k`: `voxel_coords[voxel_offset[k]..voxel_offset[k + 1]]`, integer
@@ -104,19 +108,38 @@ impl LoadedScene {
             fill[s] += 1;
         }
         let (graph, feature_dim) = match &scene.sp_feature {
-            Some(features) => (
-                Some(AffinityGraph::build(
-                    features,
-                    &scene.adjacency,
-                    &possible,
-                    &config.cut_cost,
-                )?),
-                features.dim,
-            ),
+            Some(features) => {
+                let radius = config.cut_cost.effective_adjacency_radius();
+                // The prepared scene carries the 0.05 m adjacency; another radius (the paper
+                // variant's 0.1 m) is computed from the points.
+                let computed = (radius != PREPARED_ADJACENCY_RADIUS)
+                    .then(|| {
+                        distance_adjacency(
+                            &scene.xyz,
+                            &scene.superpoint,
+                            k,
+                            radius,
+                            NeighbourParams::default().boundary_knn,
+                        )
+                    })
+                    .transpose()?;
+                let adjacency = computed.as_ref().unwrap_or(&scene.adjacency);
+                (
+                    Some(AffinityGraph::build(
+                        features,
+                        adjacency,
+                        &possible,
+                        &config.cut_cost,
+                    )?),
+                    features.dim,
+                )
+            }
             None => (None, 0),
         };
+        static GENERATION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         Ok(LoadedScene {
             name: scene.name.clone(),
+            generation: GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             num_points: scene.num_points(),
             possible,
             voxel_offset,

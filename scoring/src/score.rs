@@ -10,9 +10,13 @@
 //! Decisions beyond the reference:
 //! * Only possible superpoints (REFERENCE §2.2) count for the gates, as the reference restricts
 //!   every mask to them; a candidate may still name impossible ones.
-//! * The bank is updated as candidates are scored (official variant: a successful semantic
-//!   candidate is recorded with the reference's pseudo-label score, `10·(1−cost)·s3d` when both
-//!   rewards fired, `1−cost` otherwise), not once per training iteration.
+//! * Training brings each scene's bank with its requests ([`SceneBank`]): the learner's
+//!   deduplicated pseudo-label store as it stood when the task was planned, so a bank changes
+//!   once per iteration, as the reference's does (REFERENCE §4.3). Such a bank is only read.
+//! * A request without a bank is judged against the scene's own, which is updated as
+//!   candidates are scored (official variant: a successful semantic candidate is recorded with
+//!   the reference's pseudo-label score, `10·(1−cost)·s3d` when both rewards fired, `1−cost`
+//!   otherwise; `update_banks = false` makes it read-only).
 //! * A rule that needs a path the core cannot run is refused when the core is built, never
 //!   silently degraded: the geometric path needs a centre field ([`ScoringCore::with_center_field`]), and a candidate of a scene
 //!   without features is refused (`InvalidArgument`) when the rule needs the semantic path.
@@ -21,7 +25,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, RwLock};
 
 use foundobj_core::Scene;
-use foundobj_core::cutcost::{BankSnapshot, CutCostVariant};
+use foundobj_core::cutcost::{BankSnapshot, CostBank, CutCostVariant, StoreBank};
 use foundobj_models::center_field::CenterField;
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +42,17 @@ pub struct Candidate {
     pub scene: String,
     /// Superpoint ids: non-empty, distinct, in `0..K`.
     pub superpoints: Vec<u32>,
+}
+
+/// A scene's cost bank as the caller brings it with a request: made from the caller's
+/// pseudo-label store (REFERENCE §4.3, [`CostBank::from_store`]). Candidates of that scene are
+/// judged against it, and no bank of the core changes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneBank {
+    /// Scene id.
+    pub scene: String,
+    /// The store's semantic masks and mask count.
+    pub bank: StoreBank,
 }
 
 /// Evidence of the geometric path.
@@ -105,6 +120,10 @@ pub struct ScoreResult {
     pub evidence: Evidence,
 }
 
+/// What the geometric cache keys a verdict by: the scene's generation and the sorted
+/// superpoints.
+type GeometricKey = (u64, Vec<u32>);
+
 /// The scoring core (see the module documentation).
 pub struct ScoringCore {
     config: ScoringConfig,
@@ -113,6 +132,10 @@ pub struct ScoringCore {
     scenes: RwLock<HashMap<String, Arc<LoadedScene>>>,
     /// Bank snapshots of scenes not loaded yet; applied when the scene loads.
     pending_banks: Mutex<BTreeMap<String, BankSnapshot>>,
+    /// Geometric verdicts by (scene generation, sorted superpoints).
+    geometric_cache: Mutex<HashMap<GeometricKey, GeometricEvidence>>,
+    /// Candidates answered from the cache, and those the centre field ran on.
+    geometric_counts: [std::sync::atomic::AtomicU64; 2],
 }
 
 impl std::fmt::Debug for ScoringCore {
@@ -133,6 +156,8 @@ impl ScoringCore {
             center_field: Some(Mutex::new(center_field)),
             scenes: RwLock::new(HashMap::new()),
             pending_banks: Mutex::new(BTreeMap::new()),
+            geometric_cache: Mutex::new(HashMap::new()),
+            geometric_counts: Default::default(),
         })
     }
 
@@ -152,12 +177,27 @@ impl ScoringCore {
             center_field: None,
             scenes: RwLock::new(HashMap::new()),
             pending_banks: Mutex::new(BTreeMap::new()),
+            geometric_cache: Mutex::new(HashMap::new()),
+            geometric_counts: Default::default(),
         })
     }
 
     /// The configuration.
     pub fn config(&self) -> &ScoringConfig {
         &self.config
+    }
+
+    fn cache(&self) -> std::sync::MutexGuard<'_, HashMap<GeometricKey, GeometricEvidence>> {
+        self.geometric_cache
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Geometric verdicts so far: (answered from the cache or a copy in the same call, run
+    /// through the centre field).
+    pub fn geometric_counts(&self) -> (u64, u64) {
+        let get = |i: usize| self.geometric_counts[i].load(std::sync::atomic::Ordering::Relaxed);
+        (get(0), get(1))
     }
 
     fn scenes_read(&self) -> std::sync::RwLockReadGuard<'_, HashMap<String, Arc<LoadedScene>>> {
@@ -303,6 +343,31 @@ impl ScoringCore {
     /// error [`ScoringCore::check`] would give and changes nothing). The geometric path runs
     /// on all eligible candidates of the call in one batched verification.
     pub fn score(&self, candidates: &[Candidate]) -> Vec<Result<ScoreResult>> {
+        self.score_banked(candidates, &vec![None; candidates.len()])
+    }
+
+    /// [`ScoringCore::score`] with the banks a caller brings ([`SceneBank`]): a candidate of a
+    /// scene in `banks` is judged against that bank, and no bank of the core changes for it.
+    pub fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<ScoreResult>> {
+        let per: Vec<Option<&StoreBank>> = candidates
+            .iter()
+            .map(|c| banks.iter().find(|b| b.scene == c.scene).map(|b| &b.bank))
+            .collect();
+        self.score_banked(candidates, &per)
+    }
+
+    /// [`ScoringCore::score`] with one optional brought bank per candidate (`banks[i]` for
+    /// candidate `i`, `None` = the scene's own bank); each distinct bank is built once.
+    pub fn score_banked(
+        &self,
+        candidates: &[Candidate],
+        banks: &[Option<&StoreBank>],
+    ) -> Vec<Result<ScoreResult>> {
+        assert_eq!(banks.len(), candidates.len(), "one bank slot per candidate");
         let prepared: Vec<Result<(Arc<LoadedScene>, Eligibility)>> = candidates
             .iter()
             .map(|c| {
@@ -313,15 +378,47 @@ impl ScoringCore {
             })
             .collect();
         let geometric = self.geometric(candidates, &prepared);
+        // Brought banks, built once per distinct bank and scene.
+        let mut built: Vec<(*const StoreBank, String, Result<Arc<CostBank>>)> = Vec::new();
         prepared
             .into_iter()
             .zip(geometric)
             .zip(candidates)
-            .map(|((p, g), c)| {
+            .zip(banks)
+            .map(|(((p, g), c), bank)| {
                 let (scene, eligibility) = p?;
-                self.finish(&scene, c, eligibility, g?)
+                let brought = match bank {
+                    None => None,
+                    Some(b) => Some(self.brought_bank(&mut built, &scene, b)?),
+                };
+                self.finish(&scene, c, eligibility, g?, brought.as_deref())
             })
             .collect()
+    }
+
+    /// The bank `bank` makes for `scene`, from `built` or built now.
+    fn brought_bank(
+        &self,
+        built: &mut Vec<(*const StoreBank, String, Result<Arc<CostBank>>)>,
+        scene: &LoadedScene,
+        bank: &StoreBank,
+    ) -> Result<Arc<CostBank>> {
+        let key: *const StoreBank = bank;
+        if let Some((_, _, b)) = built
+            .iter()
+            .find(|(k, name, _)| std::ptr::eq(*k, key) && *name == scene.name)
+        {
+            return b.clone();
+        }
+        let made = match &scene.graph {
+            // A scene without features has no semantic path: the bank is never consulted.
+            None => CostBank::new(self.config.cut_cost.clone()),
+            Some(graph) => CostBank::from_store(self.config.cut_cost.clone(), graph, bank),
+        }
+        .map(Arc::new)
+        .map_err(|e| Error::invalid(format!("the bank brought for scene {:?}: {e}", scene.name)));
+        built.push((key, scene.name.clone(), made.clone()));
+        made
     }
 
     /// The geometric path for every prepared candidate (`None` = did not run).
@@ -340,6 +437,12 @@ impl ScoringCore {
         }
         let mut run = Vec::new();
         let mut points = Vec::new();
+        // Candidates the centre field must see: the first of each distinct key; the others
+        // (`copies`: index → index of the first) and cached ones are filled in afterwards.
+        let mut keys: Vec<Option<GeometricKey>> = vec![None; prepared.len()];
+        let mut first: HashMap<GeometricKey, usize> = HashMap::new();
+        let mut copies: Vec<(usize, usize)> = Vec::new();
+        let use_cache = self.config.geometric_cache > 0;
         for (i, p) in prepared.iter().enumerate() {
             let Ok((scene, e)) = p else { continue };
             if !e.eligible {
@@ -359,6 +462,24 @@ impl ScoringCore {
                 }));
                 continue;
             }
+            let mut key = candidates[i].superpoints.clone();
+            key.sort_unstable();
+            let key = (scene.generation, key);
+            if use_cache {
+                let hit = self.cache().get(&key).cloned();
+                if let Some(evidence) = hit {
+                    out[i] = Ok(Some(evidence));
+                    self.geometric_counts[0].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    continue;
+                }
+                if let Some(&j) = first.get(&key) {
+                    copies.push((i, j));
+                    self.geometric_counts[0].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    continue;
+                }
+                first.insert(key.clone(), i);
+            }
+            keys[i] = Some(key);
             run.push(i);
             points.push(eligibility::voxel_points(
                 scene,
@@ -369,6 +490,7 @@ impl ScoringCore {
         if run.is_empty() {
             return out;
         }
+        self.geometric_counts[1].fetch_add(run.len() as u64, std::sync::atomic::Ordering::Relaxed);
         let sets: Vec<&[[f32; 3]]> = points.iter().map(Vec::as_slice).collect();
         let verified = cf
             .lock()
@@ -386,9 +508,24 @@ impl ScoringCore {
                         moved_share: v.moved_share,
                     }));
                 }
+                for &(i, j) in &copies {
+                    out[i] = out[j].clone();
+                }
+                if use_cache {
+                    let limit = self.config.geometric_cache;
+                    let mut c = self.cache();
+                    if c.len() + run.len() > limit {
+                        c.clear();
+                    }
+                    for &i in &run {
+                        if let (Some(key), Ok(Some(e))) = (keys[i].take(), &out[i]) {
+                            c.insert(key, e.clone());
+                        }
+                    }
+                }
             }
             Err(e) => {
-                for &i in &run {
+                for &i in run.iter().chain(copies.iter().map(|(i, _)| i)) {
                     out[i] = Err(Error::Internal(format!("centre field: {e}")));
                 }
             }
@@ -402,10 +539,14 @@ impl ScoringCore {
         c: &Candidate,
         eligibility: Eligibility,
         geometric: Option<GeometricEvidence>,
+        brought: Option<&CostBank>,
     ) -> Result<ScoreResult> {
         let semantic = if eligibility.eligible && self.config.rule.uses_semantic() {
             let g = geometric.as_ref().map(|g| (g.pass, g.dominant_fraction));
-            Some(self.semantic(scene, &c.superpoints, g)?)
+            Some(match brought {
+                Some(bank) => self.semantic_brought(scene, bank, &c.superpoints)?,
+                None => self.semantic(scene, &c.superpoints, g)?,
+            })
         } else {
             None
         };
@@ -447,7 +588,11 @@ impl ScoringCore {
             .as_ref()
             .ok_or_else(|| Error::Internal("semantic path on a scene without features".into()))?;
         let _guard = scene.bank_lock.lock().unwrap_or_else(|e| e.into_inner());
-        let verdict = scene.bank.judge(graph, superpoints)?;
+        let verdict = if self.config.update_banks {
+            scene.bank.judge(graph, superpoints)?
+        } else {
+            scene.bank.assess_batch(graph, &[superpoints])?.remove(0)
+        };
         let success = self
             .config
             .rule
@@ -462,14 +607,39 @@ impl ScoringCore {
                 .expect("the semantic test passed, so there is a score");
             scene.bank.record(graph, superpoints, score)?;
         }
+        Ok(self.evidence(&scene.bank, superpoints, &verdict))
+    }
+
+    /// The semantic path against a brought bank: judged, nothing recorded.
+    fn semantic_brought(
+        &self,
+        scene: &LoadedScene,
+        bank: &CostBank,
+        superpoints: &[u32],
+    ) -> Result<SemanticEvidence> {
+        let graph = scene
+            .graph
+            .as_ref()
+            .ok_or_else(|| Error::Internal("semantic path on a scene without features".into()))?;
+        let verdict = bank.assess_batch(graph, &[superpoints])?.remove(0);
+        Ok(self.evidence(bank, superpoints, &verdict))
+    }
+
+    /// The evidence of a semantic verdict against `bank`.
+    fn evidence(
+        &self,
+        bank: &CostBank,
+        superpoints: &[u32],
+        verdict: &foundobj_core::cutcost::SemanticVerdict,
+    ) -> SemanticEvidence {
         let mut region = superpoints.to_vec();
         region.sort_unstable();
-        let entries = scene.bank.entries();
+        let entries = bank.entries();
         let bank_rank = entries
             .iter()
             .position(|e| e.region == region)
             .map(|i| i + 1);
-        Ok(SemanticEvidence {
+        SemanticEvidence {
             pass: verdict.ok,
             cost: verdict.cost,
             threshold: verdict.threshold,
@@ -478,7 +648,7 @@ impl ScoringCore {
             degenerate: verdict.degenerate,
             pass_at_default: !verdict.degenerate
                 && verdict.cost <= self.config.cut_cost.default_threshold,
-        })
+        }
     }
 
     /// A copy of a scene's bank.

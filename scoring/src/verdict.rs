@@ -2,7 +2,7 @@
 //! object? The scorer (the scoring core in process, or the reward servers over a transport)
 //! combines the semantic cut-cost test and the geometric centre-field test (REFERENCE §3, §4).
 
-use crate::score::{Candidate, ScoreResult, ScoringCore};
+use crate::score::{Candidate, SceneBank, ScoreResult, ScoringCore};
 
 /// The pseudo-label score of an accepted region (REFERENCE §2.8) from the tests that passed:
 /// `cost` when the semantic test passed, `s3d` (the dominant-cluster fraction) when the
@@ -156,16 +156,54 @@ impl From<crate::Error> for ScoreError {
 /// Scores batches of candidates; one verdict (or the reason there is none) per candidate, in
 /// order.
 pub trait RewardScorer: Send + Sync {
-    /// Scores `candidates`.
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>>;
+    /// Scores `candidates`, each against its scene's bank at the scorer.
+    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
+        self.score_with_banks(candidates, &[])
+    }
+
+    /// Scores `candidates`; those of a scene in `banks` against the bank brought for it
+    /// ([`SceneBank`]: the caller's pseudo-label store), which changes no bank at the scorer.
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>>;
 }
 
 /// The scoring core in process (`foundobj train --single-process`, `segment --reward`).
 impl RewardScorer for ScoringCore {
-    fn score(&self, candidates: &[Candidate]) -> Vec<Result<RewardVerdict, ScoreError>> {
-        ScoringCore::score(self, candidates)
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>> {
+        ScoringCore::score_with_banks(self, candidates, banks)
             .into_iter()
             .map(|r| r.map(|s| RewardVerdict::of(&s)).map_err(ScoreError::from))
             .collect()
+    }
+}
+
+/// A scorer that brings `banks` with every call (a rollout task's banks, fed from the
+/// learner's pseudo-label store), so that code written against [`RewardScorer::score`] is
+/// judged against them.
+pub struct WithBanks<'a> {
+    /// The scorer.
+    pub inner: &'a dyn RewardScorer,
+    /// The banks brought with every call.
+    pub banks: &'a [SceneBank],
+}
+
+impl RewardScorer for WithBanks<'_> {
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>> {
+        if banks.is_empty() {
+            return self.inner.score_with_banks(candidates, self.banks);
+        }
+        let all: Vec<SceneBank> = banks.iter().chain(self.banks).cloned().collect();
+        self.inner.score_with_banks(candidates, &all)
     }
 }

@@ -30,7 +30,7 @@ use foundobj_core::eval::ScenePred;
 use foundobj_core::ncut::ncut_masks;
 use foundobj_models::backbone::Backbone;
 use foundobj_models::policy::PolicyNet;
-use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError};
+use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, SceneBank, ScoreError};
 use tch::{Device, nn};
 
 use crate::checkpoint::Checkpoints;
@@ -159,9 +159,10 @@ impl Default for SegmentOptions {
 pub struct NeverAccept;
 
 impl RewardScorer for NeverAccept {
-    fn score(
+    fn score_with_banks(
         &self,
         candidates: &[Candidate],
+        _banks: &[SceneBank],
     ) -> Vec<std::result::Result<RewardVerdict, ScoreError>> {
         let verdict = RewardVerdict {
             success: false,

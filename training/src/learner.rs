@@ -27,6 +27,7 @@ use foundobj_core::ncut::ncut_masks;
 use foundobj_core::superpoint_stats::SuperpointStats;
 use foundobj_models::backbone::{Backbone, BackboneInput};
 use foundobj_models::policy::PolicyNet;
+use foundobj_scoring::SceneBank;
 use rand::SeedableRng;
 use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
@@ -85,6 +86,10 @@ pub struct TaskSpec {
     pub anchors: Vec<u32>,
     /// Seed of the trajectory sampling.
     pub seed: u64,
+    /// The scene's cost bank as the pseudo-label store made it when the task was planned
+    /// (`train.pseudo.feed_banks`); the rollout brings it to the scorer. `None`: the
+    /// scorer's own bank.
+    pub bank: Option<SceneBank>,
 }
 
 /// An iteration whose tasks are out: what [`Learner::optimise`] needs once they are back.
@@ -370,6 +375,10 @@ impl<'a> Learner<'a> {
                     augment_seed: p.seed,
                     anchors: mine,
                     seed: mix(seed, 0x7a5c_0000 + b as u64),
+                    bank: self.config.pseudo.feed_banks.then(|| SceneBank {
+                        scene: p.name.clone(),
+                        bank: self.store.bank(&p.name),
+                    }),
                 })
             })
             .collect();

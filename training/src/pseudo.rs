@@ -18,6 +18,7 @@
 //!    reference does not rewrite the file then).
 
 use foundobj_core::atomic::write_atomic_bytes;
+use foundobj_core::cutcost::{StoreBank, StoreMask};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -42,6 +43,11 @@ pub struct PseudoConfig {
     pub ncut_dedup: bool,
     /// Score given to NCut masks (100).
     pub ncut_score: f64,
+    /// Feed the scorer's cost banks from this store (REFERENCE §4.3): every rollout task
+    /// brings its scene's semantic masks as the store held them when the task was planned,
+    /// so a bank is refreshed once per iteration from deduplicated masks (true). Off: the
+    /// scorer fills its banks with the candidates it accepts (`reward.update_banks`).
+    pub feed_banks: bool,
 }
 
 impl Default for PseudoConfig {
@@ -53,6 +59,7 @@ impl Default for PseudoConfig {
             min_voxels: 2,
             ncut_dedup: true,
             ncut_score: 100.0,
+            feed_banks: true,
         }
     }
 }
@@ -134,6 +141,23 @@ impl PseudoStore {
         let all = self.agent.values().map(Vec::len).sum();
         let semantic = self.agent.values().flatten().filter(|m| m.semantic).count();
         (all, semantic)
+    }
+
+    /// The cost bank `scene`'s masks make (REFERENCE §4.3): its semantic masks with their
+    /// scores, and how many masks it holds in all.
+    pub fn bank(&self, scene: &str) -> StoreBank {
+        let masks = self.masks(scene);
+        StoreBank {
+            masks: masks
+                .iter()
+                .filter(|m| m.semantic)
+                .map(|m| StoreMask {
+                    region: m.superpoints.clone(),
+                    score: m.score,
+                })
+                .collect(),
+            store_masks: masks.len(),
+        }
     }
 
     /// Every scene's agent masks (what a checkpoint records).
@@ -320,6 +344,31 @@ mod tests {
             semantic,
             iteration: 0,
         }
+    }
+
+    #[test]
+    fn twenty_near_copies_of_one_region_take_one_slot_of_the_bank() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut store = PseudoStore::open(dir.path(), PseudoConfig::default()).unwrap();
+        let sp_voxels = vec![10u32; 40];
+        let base: Vec<u32> = (0..10).collect();
+        // Each copy adds one superpoint of its own: IoU 10/11 with every other copy.
+        let copies: Vec<PseudoMask> = (0..20u32)
+            .map(|i| {
+                let mut r = base.clone();
+                r.push(10 + i);
+                mask(&r, 0.5 + 0.01 * f64::from(i), true)
+            })
+            .collect();
+        store.update("s", copies, &sp_voxels).unwrap();
+        let other = mask(&[30, 31, 32], 0.2, false);
+        store.update("s", vec![other], &sp_voxels).unwrap();
+        let bank = store.bank("s");
+        assert_eq!(bank.masks.len(), 1, "{bank:?}");
+        // The best-scoring copy, and the store's count includes the non-semantic mask.
+        assert_eq!(bank.masks[0].region, [base.clone(), vec![29]].concat());
+        assert_eq!(bank.store_masks, 2);
+        assert_eq!(store.bank("unknown"), StoreBank::default());
     }
 
     #[test]

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use foundobj_agent::rollout::{Sampled, run_task};
 use foundobj_core::dataset::Dataset;
-use foundobj_scoring::RewardScorer;
+use foundobj_scoring::{RewardScorer, WithBanks};
 
 use crate::config::TrainConfig;
 use crate::error::Result;
@@ -92,13 +92,18 @@ impl<'a> Trainer<'a> {
             .map(|i| {
                 let (prepared, features) = plan.task_scene(i);
                 let task = &plan.tasks[i];
+                let banks = task.bank.as_slice();
+                let scorer = WithBanks {
+                    inner: self.scorer,
+                    banks,
+                };
                 Ok(run_task(
                     self.learner.policy(),
                     prepared,
                     features,
                     &task.anchors,
                     task.seed,
-                    self.scorer,
+                    &scorer,
                     &config.rollout,
                 )?)
             })

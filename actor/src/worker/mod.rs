@@ -25,7 +25,8 @@ use crate::{ActorError, Result};
 use foundobj_agent::rollout::run_task;
 use foundobj_agent::wire::{features_from_record, trajectory_record};
 use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig};
-use foundobj_reward_client::RemoteScorer;
+use foundobj_reward_client::{RemoteScorer, convert};
+use foundobj_scoring::{SceneBank, WithBanks};
 use link::LearnerLink;
 
 /// What the actor needs of the run's training configuration (the learner's `TrainConfig`
@@ -513,13 +514,19 @@ impl Worker {
         let features = features_from_record(&task.features, prepared.num_superpoints(), dim)?;
         let anchors = u32_values(&task.anchors)
             .ok_or_else(|| ActorError::Task(format!("task {}: ragged anchors", task.task_id)))?;
+        // The scene's bank as the learner's store made it: brought with every Score call.
+        let banks: Vec<SceneBank> = task.bank.iter().map(convert::scene_bank_back).collect();
+        let scorer = WithBanks {
+            inner: scorer,
+            banks: &banks,
+        };
         Ok(run_task(
             policy,
             &prepared,
             &features,
             &anchors,
             task.seed,
-            scorer,
+            &scorer,
             &self.config.rollout,
         )?)
     }

@@ -66,6 +66,30 @@ pub struct BankSnapshot {
     pub config: CutCostConfig,
     /// The stored masks.
     pub entries: Vec<BankEntry>,
+    /// Masks the scene's pseudo-label store holds in all (semantic or not) when the bank was
+    /// fed from it ([`CostBank::from_store`]); `None` for a bank fed by scored candidates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub store_masks: Option<usize>,
+}
+
+/// One semantic mask of a scene's pseudo-label store, as the bank is fed with it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoreMask {
+    /// Its superpoints.
+    pub region: Vec<u32>,
+    /// Its pseudo-label score (REFERENCE §2.8).
+    pub score: f64,
+}
+
+/// What a scene's cost bank is made of when the pseudo-label store feeds it (REFERENCE §4.3):
+/// the store's semantic masks (deduplicated, top-k by score) and how many masks the store
+/// holds for the scene in all.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StoreBank {
+    /// The store's semantic masks.
+    pub masks: Vec<StoreMask>,
+    /// All masks the store holds for the scene, semantic or not (at least `masks.len()`).
+    pub store_masks: usize,
 }
 
 /// The cost bank of one scene (see the module documentation).
@@ -79,6 +103,8 @@ pub struct CostBank {
 #[derive(Debug, Default)]
 struct State {
     entries: Vec<BankEntry>,
+    /// Masks of the pseudo-label store that fed the bank (`None`: fed by scored candidates).
+    store_masks: Option<usize>,
     /// Official threshold of the current entries for the graph with this id.
     cached_threshold: Option<(u64, f64)>,
 }
@@ -105,6 +131,96 @@ impl CostBank {
         let bank = CostBank::new(snapshot.config.clone())?;
         bank.restore(snapshot)?;
         Ok(bank)
+    }
+
+    /// The bank the pseudo-label store makes (REFERENCE §4.3), costs recomputed with `graph`.
+    /// Official: the `bank_size` best masks by score; the bar tightens only when the store
+    /// holds exactly `bank_size` masks in all and all of them are here. Paper: the `bank_size`
+    /// lowest costs among the store's masks. Degenerate regions are left out. Errors: graph of
+    /// the other variant, an empty region or an id out of range, a non-finite score.
+    pub fn from_store(
+        config: CutCostConfig,
+        graph: &AffinityGraph,
+        store: &StoreBank,
+    ) -> Result<Self> {
+        let bank = CostBank::new(config)?;
+        bank.check_graph(graph)?;
+        let mut entries = Vec::with_capacity(store.masks.len());
+        for (i, m) in store.masks.iter().enumerate() {
+            if !m.score.is_finite() {
+                return Err(Error::invalid(format!(
+                    "store bank: mask {i} has a non-finite score {}",
+                    m.score
+                )));
+            }
+            let stats = graph
+                .stats(&m.region)
+                .map_err(|e| Error::invalid(format!("store bank: mask {i}: {e}")))?;
+            if stats.degenerate {
+                continue;
+            }
+            let region = normalised(&m.region);
+            if entries.iter().any(|e: &BankEntry| e.region == region) {
+                continue;
+            }
+            entries.push(BankEntry {
+                region,
+                cost: stats.cost,
+                score: m.score,
+            });
+        }
+        match bank.config.variant {
+            CutCostVariant::Official => entries.sort_by(|a, b| b.score.total_cmp(&a.score)),
+            CutCostVariant::Paper => entries.sort_by(|a, b| a.cost.total_cmp(&b.cost)),
+        }
+        entries.truncate(bank.config.bank_size);
+        *bank.lock() = State {
+            entries,
+            store_masks: Some(store.store_masks.max(store.masks.len())),
+            cached_threshold: None,
+        };
+        Ok(bank)
+    }
+
+    /// Judges candidates without changing the bank (a bank fed from the store): official as
+    /// [`CostBank::judge_batch`]; paper: ok iff the region is stored or its cost is strictly
+    /// below the bar (the largest stored cost, `+∞` while the bank is not full), that is,
+    /// iff it would be in the bank.
+    pub fn assess_batch<R: AsRef<[u32]>>(
+        &self,
+        graph: &AffinityGraph,
+        regions: &[R],
+    ) -> Result<Vec<SemanticVerdict>> {
+        self.check_graph(graph)?;
+        let stats = regions
+            .iter()
+            .map(|r| graph.stats(r.as_ref()))
+            .collect::<Result<Vec<_>>>()?;
+        let mut state = self.lock();
+        let threshold = self.threshold_locked(graph, &mut state)?;
+        Ok(stats
+            .iter()
+            .zip(regions)
+            .map(|(s, r)| {
+                let ok = !s.degenerate
+                    && match self.config.variant {
+                        CutCostVariant::Official => s.cost <= threshold,
+                        CutCostVariant::Paper => {
+                            s.cost < threshold || {
+                                let region = normalised(r.as_ref());
+                                state.entries.iter().any(|e| e.region == region)
+                            }
+                        }
+                    };
+                SemanticVerdict {
+                    cost: s.cost,
+                    threshold,
+                    ok,
+                    entered_bank: false,
+                    degenerate: s.degenerate,
+                }
+            })
+            .collect())
     }
 
     /// The configuration.
@@ -143,7 +259,9 @@ impl CostBank {
         let entries = &state.entries;
         match self.config.variant {
             CutCostVariant::Official => {
-                if entries.len() != size {
+                // The reference counts every mask stored for the scene: a store holding
+                // non-semantic masks beside the semantic ones keeps the default bar.
+                if entries.len() != size || state.store_masks.is_some_and(|n| n != size) {
                     return Ok(self.config.default_threshold);
                 }
                 if let Some((id, t)) = state.cached_threshold
@@ -338,9 +456,11 @@ impl CostBank {
 
     /// A serialisable copy of the bank.
     pub fn snapshot(&self) -> BankSnapshot {
+        let state = self.lock();
         BankSnapshot {
             config: self.config.clone(),
-            entries: self.entries(),
+            entries: state.entries.clone(),
+            store_masks: state.store_masks,
         }
     }
 
@@ -384,6 +504,7 @@ impl CostBank {
         }
         *self.lock() = State {
             entries,
+            store_masks: snapshot.store_masks,
             cached_threshold: None,
         };
         Ok(())

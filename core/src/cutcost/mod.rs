@@ -14,7 +14,7 @@
 //!   (0.5) unless the bank holds exactly `bank_size` (20) semantic masks, in which case `τ` is
 //!   the largest of their costs recomputed with the current graph (REFERENCE §4.3).
 //! * [`CutCostVariant::Paper`] (paper App. B): `W_ij = max(cos(f_i, f_j), 0) · A_ij` (the caller
-//!   passes the 0.1 m adjacency), cost = `cut / vol_R` (in `[0, 1]`). The bank keeps the
+//!   passes the 0.1 m adjacency, [`CutCostConfig::effective_adjacency_radius`]), cost = `cut / vol_R` (in `[0, 1]`). The bank keeps the
 //!   `bank_size` lowest costs seen; a candidate is rewarded iff it is in the bank, i.e. it is
 //!   already stored, or it enters it (bank not full, or cost strictly below the largest stored
 //!   cost, which is then evicted).
@@ -52,7 +52,7 @@ mod bank;
 use serde::{Deserialize, Serialize};
 
 pub use affinity::{AffinityGraph, RegionCost, RegionStats};
-pub use bank::{BankEntry, BankSnapshot, CostBank, SemanticVerdict};
+pub use bank::{BankEntry, BankSnapshot, CostBank, SemanticVerdict, StoreBank, StoreMask};
 
 use crate::{Error, Result};
 
@@ -79,6 +79,11 @@ pub struct CutCostConfig {
     pub default_threshold: f64,
     /// Number of masks (official) or costs (paper) a scene's bank holds (20).
     pub bank_size: usize,
+    /// Radius of the distance adjacency the affinity is restricted to, metres. Unset: the
+    /// variant's own — official 0.05 m (the prepared scene's adjacency), paper 0.1 m (its
+    /// Table of neighbour thresholds), which the scorer computes when it loads a scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adjacency_radius: Option<f32>,
 }
 
 impl Default for CutCostConfig {
@@ -89,6 +94,7 @@ impl Default for CutCostConfig {
             denominator_eps: 1e-10,
             default_threshold: 0.5,
             bank_size: 20,
+            adjacency_radius: None,
         }
     }
 }
@@ -131,6 +137,25 @@ impl CutCostConfig {
         if self.bank_size == 0 {
             return Err(Error::invalid("cut cost config: bank_size must be ≥ 1"));
         }
+        if let Some(r) = self.adjacency_radius
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(Error::invalid(format!(
+                "cut cost config: adjacency_radius {r} must be a positive length"
+            )));
+        }
         Ok(())
     }
+
+    /// The adjacency radius this configuration's affinity uses, metres (see
+    /// [`CutCostConfig::adjacency_radius`]).
+    pub fn effective_adjacency_radius(&self) -> f32 {
+        self.adjacency_radius.unwrap_or(match self.variant {
+            CutCostVariant::Official => PREPARED_ADJACENCY_RADIUS,
+            CutCostVariant::Paper => 0.1,
+        })
+    }
 }
+
+/// The radius of the distance adjacency prepared scenes carry (REFERENCE §1.3), metres.
+pub const PREPARED_ADJACENCY_RADIUS: f32 = 0.05;

@@ -267,7 +267,13 @@ fn request(call: Call) -> Vec<u8> {
 }
 
 fn score(candidates: &[(&str, Vec<u32>)]) -> Vec<u8> {
+    score_banked(candidates, Vec::new())
+}
+
+/// A Score request that brings `banks`.
+fn score_banked(candidates: &[(&str, Vec<u32>)], banks: Vec<pb::SceneBank>) -> Vec<u8> {
     request(Call::Score(pb::ScoreRequest {
+        banks,
         candidates: candidates
             .iter()
             .map(|(scene, sp)| pb::Candidate {
@@ -336,6 +342,35 @@ fn reward_request(dir: &Path) -> Result<()> {
     )?;
     write(dir, "score_unknown_scene", score(&[("elsewhere", vec![0])]))?;
     write(dir, "score_empty", score(&[]))?;
+    let bank = |masks: Vec<Vec<u32>>, store_masks: u32| pb::SceneBank {
+        scene_id: "row".into(),
+        masks: masks
+            .into_iter()
+            .enumerate()
+            .map(|(i, superpoints)| pb::BankEntry {
+                superpoints,
+                cost: 0.0,
+                score: 1.0 - 0.1 * i as f64,
+            })
+            .collect(),
+        store_masks,
+    };
+    write(
+        dir,
+        "score_with_bank",
+        score_banked(
+            &[("row", object(0)), ("row", object(1))],
+            vec![bank(vec![object(0), object(2)], 3)],
+        ),
+    )?;
+    write(
+        dir,
+        "score_with_bad_bank",
+        score_banked(
+            &[("row", object(0))],
+            vec![bank(vec![vec![FLOOR + 1], vec![]], 0)],
+        ),
+    )?;
     write(
         dir,
         "get_bank",

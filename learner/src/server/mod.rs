@@ -24,6 +24,7 @@ use foundobj_agent::wire::features_record;
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::arrays::u32_bytes;
 use foundobj_proto::v1 as pb;
+use foundobj_reward_client::convert;
 use foundobj_security::ServerSecurity;
 use foundobj_shm::Listen;
 use serde::Serialize;
@@ -171,6 +172,7 @@ fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
             augment_seed: task.augment_seed,
             iteration: plan.iteration,
             deadline_ms: 0,
+            bank: task.bank.as_ref().map(convert::scene_bank),
         };
         book.add(message, i, plan.record_limits(i, config));
     }

@@ -173,7 +173,12 @@ impl Workload {
     }
 
     fn call(&self, kind: Kind, rng: &mut impl Rng) -> Call {
-        let score = |c: Vec<pb::Candidate>| Call::Score(pb::ScoreRequest { candidates: c });
+        let score = |c: Vec<pb::Candidate>| {
+            Call::Score(pb::ScoreRequest {
+                candidates: c,
+                ..Default::default()
+            })
+        };
         match kind {
             Kind::Score => {
                 let n = rng.random_range(1..=4);

@@ -172,6 +172,7 @@ fn reward(args: RewardArgs) -> anyhow::Result<()> {
                         superpoints: s.clone(),
                     })
                     .collect(),
+                ..Default::default()
             })),
         })
         .collect();

@@ -174,7 +174,9 @@ pub fn rows(names: &[String], base: &RunConfig, budget: f64) -> anyhow::Result<V
                 let size: usize = name["bank-".len()..].parse().expect("a row name");
                 let mut spec = trained(name, String::new(), &|c| {
                     semantic(c);
+                    // The reference's --topk is both the bank size and the store's top-k.
                     c.reward.cut_cost.bank_size = size;
+                    c.train.pseudo.top_k = size;
                 });
                 spec.label = format!("bank size {size}{}", under(&spec));
                 spec
