@@ -164,6 +164,21 @@ pub fn sample_trajectories(
     config: &RolloutConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<Sampled> {
+    check_inputs(policy, scenes, anchors, config)?;
+    let mut group = Group::start(scenes, anchors, config, rng.clone());
+    tch::no_grad(|| run_groups(policy, std::slice::from_mut(&mut group), scorer, config))?;
+    *rng = group.rng.clone();
+    Ok(group.finish())
+}
+
+/// The checks of [`sample_trajectories`]: a step at least, features of the policy's width for
+/// every scene, anchors of scenes of the batch and in range.
+fn check_inputs(
+    policy: &PolicyNet,
+    scenes: &[RolloutScene<'_>],
+    anchors: &[(usize, u32)],
+    config: &RolloutConfig,
+) -> Result<()> {
     if config.max_steps == 0 {
         return Err(AgentError::Rollout("rollout: max_steps must be ≥ 1".into()));
     }
@@ -193,74 +208,175 @@ pub fn sample_trajectories(
             )));
         }
     }
-    tch::no_grad(|| sample_inner(policy, scenes, anchors, scorer, config, rng))
+    Ok(())
 }
 
-fn sample_inner(
+/// Trajectories sampled from one random stream over a batch of scenes: one rollout task, or
+/// the whole batch of [`sample_trajectories`].
+struct Group<'s> {
+    scenes: &'s [RolloutScene<'s>],
+    live: Vec<Live>,
+    rng: ChaCha8Rng,
+    batch: Sampled,
+}
+
+impl<'s> Group<'s> {
+    /// The live trajectories of `anchors` (those with a large enough environment).
+    fn start(
+        scenes: &'s [RolloutScene<'s>],
+        anchors: &[(usize, u32)],
+        config: &RolloutConfig,
+        rng: ChaCha8Rng,
+    ) -> Self {
+        let mut skipped = 0;
+        let mut live: Vec<Live> = Vec::new();
+        for &(scene, anchor) in anchors {
+            let env = scenes[scene]
+                .prepared
+                .environment(anchor, config.env_radius);
+            if env.len() <= config.min_environment {
+                skipped += 1;
+                continue;
+            }
+            live.push(Live {
+                scene,
+                anchor,
+                env,
+                seed: None,
+                merges: Vec::new(),
+                rewards: Vec::new(),
+                dones: Vec::new(),
+                region: Vec::new(),
+                frontier: Vec::new(),
+                verdict: None,
+                success_at_default: false,
+                done: false,
+            });
+        }
+        Group {
+            scenes,
+            live,
+            rng,
+            batch: Sampled {
+                skipped,
+                ..Sampled::default()
+            },
+        }
+    }
+
+    /// The sampled trajectories.
+    fn finish(self) -> Sampled {
+        let mut batch = self.batch;
+        batch.trajectories = self
+            .live
+            .into_iter()
+            .map(|t| Trajectory {
+                scene: t.scene,
+                anchor: t.anchor,
+                seed: t.seed.expect("every live trajectory took its seed step"),
+                merges: t.merges,
+                rewards: t.rewards,
+                dones: t.dones,
+                region: t.region,
+                verdict: t.verdict,
+                success_at_default: t.success_at_default,
+            })
+            .collect();
+        batch
+    }
+}
+
+/// Runs `groups` in lockstep: every group draws from its own stream and runs its own policy
+/// forwards exactly as it would alone; the candidates of all groups at a merge step go to
+/// `scorer` in one call.
+fn run_groups(
     policy: &PolicyNet,
-    scenes: &[RolloutScene<'_>],
-    anchors: &[(usize, u32)],
+    groups: &mut [Group<'_>],
     scorer: &dyn RewardScorer,
     config: &RolloutConfig,
-    rng: &mut ChaCha8Rng,
-) -> Result<Sampled> {
-    let mut skipped = 0;
-    let mut live: Vec<Live> = Vec::new();
-    for &(scene, anchor) in anchors {
-        let env = scenes[scene]
-            .prepared
-            .environment(anchor, config.env_radius);
-        if env.len() <= config.min_environment {
-            skipped += 1;
-            continue;
-        }
-        live.push(Live {
-            scene,
-            anchor,
-            env,
-            seed: None,
-            merges: Vec::new(),
-            rewards: Vec::new(),
-            dones: Vec::new(),
-            region: Vec::new(),
-            frontier: Vec::new(),
-            verdict: None,
-            success_at_default: false,
-            done: false,
-        });
+) -> Result<()> {
+    for g in groups.iter_mut().filter(|g| !g.live.is_empty()) {
+        seed_step(policy, g.scenes, &mut g.live, config, &mut g.rng);
     }
-    let mut batch = Sampled {
-        skipped,
-        ..Sampled::default()
-    };
-    if live.is_empty() {
-        return Ok(batch);
-    }
-
-    seed_step(policy, scenes, &mut live, config, rng);
     for step in 1..config.max_steps {
-        if !merge_step(
-            policy, scenes, &mut live, step, scorer, config, rng, &mut batch,
-        )? {
+        let mut proposals: Vec<(Vec<usize>, usize)> = Vec::with_capacity(groups.len());
+        let mut candidates = Vec::new();
+        for g in groups.iter_mut() {
+            let (active, mine) = propose_merges(policy, g.scenes, &mut g.live, config, &mut g.rng);
+            g.batch.candidates_scored += mine.len();
+            proposals.push((active, mine.len()));
+            candidates.extend(mine);
+        }
+        if candidates.is_empty() {
             break;
         }
+        let verdicts = scorer.score(&candidates);
+        if verdicts.len() != candidates.len() {
+            return Err(AgentError::Scorer(ScoreError::Unavailable(format!(
+                "{} verdicts for {} candidates",
+                verdicts.len(),
+                candidates.len()
+            ))));
+        }
+        let mut verdicts = verdicts.into_iter();
+        for (g, (active, n)) in groups.iter_mut().zip(proposals) {
+            let mine: Vec<_> = verdicts.by_ref().take(n).collect();
+            settle_merges(g.scenes, &mut g.live, &active, mine, step, config)?;
+        }
     }
+    Ok(())
+}
 
-    batch.trajectories = live
-        .into_iter()
-        .map(|t| Trajectory {
-            scene: t.scene,
-            anchor: t.anchor,
-            seed: t.seed.expect("every live trajectory took its seed step"),
-            merges: t.merges,
-            rewards: t.rewards,
-            dones: t.dones,
-            region: t.region,
-            verdict: t.verdict,
-            success_at_default: t.success_at_default,
+/// A rollout task's inputs (see [`run_task`]).
+#[derive(Debug, Clone, Copy)]
+pub struct TaskInput<'a> {
+    /// The task's prepared scene.
+    pub prepared: &'a PreparedScene,
+    /// Its superpoint features.
+    pub features: &'a Tensor,
+    /// Anchor superpoints, one trajectory each.
+    pub anchors: &'a [u32],
+    /// Seed of the trajectory sampling.
+    pub seed: u64,
+}
+
+/// Several rollout tasks in lockstep: each samples exactly as [`run_task`] would (its own
+/// seed, its own policy forwards), and every merge step's candidates of all tasks go to
+/// `scorer` in one call, so that a scorer that batches (the centre field) sees them together.
+/// Gives what `run_task` gives task by task whenever the scorer's verdict on a candidate does
+/// not depend on the other candidates of its call or on earlier calls (banks brought with the
+/// call, the centre field; not a bank the scorer fills as it scores).
+pub fn run_tasks(
+    policy: &PolicyNet,
+    tasks: &[TaskInput<'_>],
+    scorer: &dyn RewardScorer,
+    config: &RolloutConfig,
+) -> Result<Vec<Sampled>> {
+    let scenes: Vec<[RolloutScene<'_>; 1]> = tasks
+        .iter()
+        .map(|t| {
+            [RolloutScene {
+                prepared: t.prepared,
+                features: t.features,
+            }]
         })
         .collect();
-    Ok(batch)
+    let anchors: Vec<Vec<(usize, u32)>> = tasks
+        .iter()
+        .map(|t| t.anchors.iter().map(|&a| (0, a)).collect())
+        .collect();
+    let mut groups = Vec::with_capacity(tasks.len());
+    for ((t, scenes), anchors) in tasks.iter().zip(&scenes).zip(&anchors) {
+        check_inputs(policy, scenes, anchors, config)?;
+        groups.push(Group::start(
+            scenes,
+            anchors,
+            config,
+            ChaCha8Rng::seed_from_u64(t.seed),
+        ));
+    }
+    tch::no_grad(|| run_groups(policy, &mut groups, scorer, config))?;
+    Ok(groups.into_iter().map(Group::finish).collect())
 }
 
 /// t = 0: the seed policy picks one superpoint of every trajectory's environment.
@@ -322,23 +438,20 @@ fn seed_step(
     }
 }
 
-/// Step `step` ≥ 1: the merge policy grows every region still going; every new region is
-/// scored. `false` when no trajectory was left to grow.
-#[allow(clippy::too_many_arguments)]
-fn merge_step(
+/// Step `step` ≥ 1, first half: the merge policy grows every region still going. Returns the
+/// indices of those trajectories and their new regions as candidates, in that order (none,
+/// and nothing drawn, when no trajectory was left to grow).
+fn propose_merges(
     policy: &PolicyNet,
     scenes: &[RolloutScene<'_>],
     live: &mut [Live],
-    step: usize,
-    scorer: &dyn RewardScorer,
     config: &RolloutConfig,
     rng: &mut ChaCha8Rng,
-    batch: &mut Sampled,
-) -> Result<bool> {
+) -> (Vec<usize>, Vec<Candidate>) {
     let m = policy.config().merge_neighbours as usize;
     let active: Vec<usize> = (0..live.len()).filter(|&i| !live[i].done).collect();
     if active.is_empty() {
-        return Ok(false);
+        return (active, Vec::new());
     }
     let slots: Vec<Vec<u32>> = active
         .iter()
@@ -404,15 +517,19 @@ fn merge_step(
             superpoints: t.region.clone(),
         });
     }
-    batch.candidates_scored += candidates.len();
-    let verdicts = scorer.score(&candidates);
-    if verdicts.len() != candidates.len() {
-        return Err(AgentError::Scorer(ScoreError::Unavailable(format!(
-            "{} verdicts for {} candidates",
-            verdicts.len(),
-            candidates.len()
-        ))));
-    }
+    (active, candidates)
+}
+
+/// Step `step` ≥ 1, second half: the verdicts on the regions [`propose_merges`] grew for the
+/// trajectories `active`, in that order.
+fn settle_merges(
+    scenes: &[RolloutScene<'_>],
+    live: &mut [Live],
+    active: &[usize],
+    verdicts: Vec<std::result::Result<RewardVerdict, ScoreError>>,
+    step: usize,
+    config: &RolloutConfig,
+) -> Result<()> {
     for (&i, verdict) in active.iter().zip(verdicts) {
         let verdict = verdict.map_err(|e| {
             AgentError::Scorer(e.context(format_args!(
@@ -436,7 +553,7 @@ fn merge_step(
         }
         t.dones.push(t.done);
     }
-    Ok(true)
+    Ok(())
 }
 
 /// One rollout task: a trajectory from each of `anchors` of one scene, sampled from `seed`.
@@ -451,10 +568,13 @@ pub fn run_task(
     scorer: &dyn RewardScorer,
     config: &RolloutConfig,
 ) -> Result<Sampled> {
-    let scenes = [RolloutScene { prepared, features }];
-    let anchors: Vec<(usize, u32)> = anchors.iter().map(|&a| (0, a)).collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    sample_trajectories(policy, &scenes, &anchors, scorer, config, &mut rng)
+    let task = TaskInput {
+        prepared,
+        features,
+        anchors,
+        seed,
+    };
+    Ok(run_tasks(policy, &[task], scorer, config)?.remove(0))
 }
 
 /// Closes a batch: the statistics over every sampled trajectory, then failed trajectories

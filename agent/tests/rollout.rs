@@ -1,6 +1,7 @@
 //! Rollouts on a small hand-made scene with the real policy network and a scorer that
 //! rewards regions of at least three superpoints.
 
+use foundobj_agent::rollout::{TaskInput, run_task, run_tasks};
 use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig, RolloutScene, rollout};
 use foundobj_core::Scene;
 use foundobj_core::csr::Csr;
@@ -290,4 +291,86 @@ fn preparation_is_reproducible_from_the_seed() {
     assert_eq!(a.num_backbone_voxels(), 16 * 64);
     // Heights: the grid is flat, so every superpoint sits at the min-shifted height 0.
     assert!(a.sp_height.iter().all(|&h| h.abs() < 1e-4));
+}
+
+/// Counts its calls, otherwise [`AtLeastThree`].
+struct Counting {
+    inner: AtLeastThree,
+    calls: Mutex<usize>,
+}
+
+impl RewardScorer for Counting {
+    fn score_with_banks(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<RewardVerdict, ScoreError>> {
+        *self.calls.lock().unwrap() += 1;
+        self.inner.score_with_banks(candidates, banks)
+    }
+}
+
+#[test]
+fn tasks_in_lockstep_sample_what_each_task_samples_alone_in_fewer_calls() {
+    let config = PrepareConfig {
+        filter: foundobj_core::superpoint_stats::PossibleFilter {
+            min_voxels: 1,
+            height_min: -1.0,
+            ..foundobj_core::superpoint_stats::PossibleFilter::agent()
+        },
+        ..PrepareConfig::default()
+    };
+    let scenes: Vec<PreparedScene> = (0..3)
+        .map(|i| {
+            let mut scene = grid_scene(5 + i);
+            scene.name = format!("s{i}");
+            PreparedScene::new(&scene, i as u64, &config).unwrap()
+        })
+        .collect();
+    let (_vs, policy) = small_policy();
+    let features: Vec<Tensor> = scenes
+        .iter()
+        .map(|p| Tensor::randn([p.num_superpoints() as i64, 16], (Kind::Float, Device::Cpu)))
+        .collect();
+    let anchors: Vec<Vec<u32>> = scenes
+        .iter()
+        .map(|p| p.possible_ids().iter().step_by(3).copied().collect())
+        .collect();
+    let rc = RolloutConfig {
+        env_radius: 0.8,
+        ..RolloutConfig::default()
+    };
+    let tasks: Vec<TaskInput<'_>> = (0..3)
+        .map(|i| TaskInput {
+            prepared: &scenes[i],
+            features: &features[i],
+            anchors: &anchors[i],
+            seed: 40 + i as u64,
+        })
+        .collect();
+    let counting = || Counting {
+        inner: AtLeastThree {
+            seen: Mutex::new(Vec::new()),
+        },
+        calls: Mutex::new(0),
+    };
+    let (together, apart) = (counting(), counting());
+    let lockstep = run_tasks(&policy, &tasks, &together, &rc).unwrap();
+    for (t, sampled) in tasks.iter().zip(&lockstep) {
+        let alone = run_task(
+            &policy, t.prepared, t.features, t.anchors, t.seed, &apart, &rc,
+        )
+        .unwrap();
+        assert_eq!(sampled.trajectories, alone.trajectories);
+        assert_eq!(sampled.candidates_scored, alone.candidates_scored);
+        assert!(sampled.candidates_scored > 0);
+    }
+    let (calls_together, calls_apart) = (
+        *together.calls.lock().unwrap(),
+        *apart.calls.lock().unwrap(),
+    );
+    assert!(
+        calls_together < calls_apart && calls_together < rc.max_steps,
+        "{calls_together} calls in lockstep, {calls_apart} task by task"
+    );
 }

@@ -49,9 +49,11 @@ fn show_fills_every_default_in_and_its_output_checks_clean() {
         "{}",
         stdout(&checked)
     );
-    // No flags: train's own defaults (the semantic-only reward rule).
+    // No flags: train's own defaults (the reference's `or` rule, the bank fed from the
+    // pseudo-label store).
     let defaults = stdout(&foundobj(&["config", "show"]));
-    assert!(defaults.contains("rule = \"semantic-only\""), "{defaults}");
+    assert!(defaults.contains("rule = \"or\""), "{defaults}");
+    assert!(defaults.contains("feed_banks = true"), "{defaults}");
 }
 
 #[test]

@@ -46,3 +46,34 @@ fn shipped_checkpoint_loads_and_separates_objects_from_crops() {
         "{pass_crops:.2} of crops and fragments pass"
     );
 }
+
+/// A candidate's field does not depend on the other candidates of its forward batch (nor on
+/// the batch's size, one included), so that a scorer may batch candidates from any callers
+/// and still give every candidate the verdict it would get alone.
+#[test]
+fn a_candidates_field_is_the_same_alone_and_in_any_batch() {
+    let net = CenterField::load(&default_checkpoint(), Device::Cpu).unwrap();
+    let params = ObjectDataParams::default();
+    let mut sets: Vec<Vec<[f32; 3]>> = Vec::new();
+    for seed in 60_000..60_003u64 {
+        for s in generate_object_samples(seed, &params, &[]) {
+            if let Some(n) = foundobj_models::center_field::verify::normalise(&s.points) {
+                sets.push(n);
+            }
+        }
+    }
+    sets.truncate(9);
+    let refs: Vec<&[[f32; 3]]> = sets.iter().map(Vec::as_slice).collect();
+    let together = net.predict(&refs);
+    let pairs: Vec<Vec<[f32; 3]>> = refs.chunks(2).flat_map(|c| net.predict(c)).collect();
+    for (i, set) in refs.iter().enumerate() {
+        let alone = net.predict(&[set]).remove(0);
+        assert_eq!(
+            alone,
+            together[i],
+            "candidate {i} alone and in a batch of {}",
+            refs.len()
+        );
+        assert_eq!(alone, pairs[i], "candidate {i} alone and in a pair");
+    }
+}

@@ -32,7 +32,7 @@ fn writes_the_table_and_refuses_bad_input() {
     let config = tmp.path().join("bench.toml");
     std::fs::write(&config, QUICK_CONFIG).unwrap();
     let out = tmp.path().join("report");
-    let rows = "superpoints,ncut,full,semantic-only,bank-20";
+    let rows = "superpoints,ncut,full,semantic-only,cut-cost-official,bank-20";
     let run = quality(
         &data,
         &out,
@@ -85,10 +85,13 @@ fn writes_the_table_and_refuses_bad_input() {
     // Budget 0.01: full 2 iterations (200 · 0.01), ablations 1 (at least one).
     assert_eq!(by_name("full")["iterations"], 2);
     assert_eq!(by_name("semantic-only")["iterations"], 1);
-    // bank size 20 is the default: the same run as semantic-only.
-    assert_eq!(by_name("bank-20")["reuses"], "semantic-only");
-    assert_eq!(by_name("bank-20")["run"], "runs/semantic-only");
+    // The default rule is the reference's `or`; bank size 20 and the official cut cost are
+    // its defaults: one run.
+    assert_eq!(by_name("full")["config"]["reward"]["rule"], "or");
+    assert_eq!(by_name("bank-20")["reuses"], "cut-cost-official");
+    assert_eq!(by_name("bank-20")["run"], "runs/cut-cost-official");
     assert!(by_name("semantic-only")["reuses"].is_null());
+    assert!(by_name("cut-cost-official")["reuses"].is_null());
     // The default held-out inference: the row's reward judges, and every NCut mask is kept.
     assert_eq!(report["heldout"], "reward-ncut");
     assert_eq!(report["best_of"], 4);
@@ -105,7 +108,7 @@ fn writes_the_table_and_refuses_bad_input() {
     for name in rows.split(',') {
         assert!(md.contains(&format!("(`{name}`)")), "{name} missing:\n{md}");
     }
-    assert!(md.contains("same run as `semantic-only`"), "{md}");
+    assert!(md.contains("same run as `cut-cost-official`"), "{md}");
     assert!(md.contains("](pr_curves.png)") && md.contains("](training_curves.png)"));
     for png in ["pr_curves.png", "training_curves.png"] {
         let (w, h) = png_size(&out.join(png));

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 pub use foundobj_core::config_file::ConfigError;
 use foundobj_core::config_file::ConfigText;
-use foundobj_scoring::{RewardRule, ScoringConfig};
+use foundobj_scoring::ScoringConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
@@ -29,7 +29,7 @@ pub struct RunConfig {
     #[serde(default)]
     pub train: TrainConfig,
     /// The reward scoring core.
-    #[serde(default = "default_reward")]
+    #[serde(default)]
     pub reward: ScoringConfig,
 }
 
@@ -66,15 +66,6 @@ impl RunConfig {
     }
 }
 
-/// The `[reward]` section's default: the reference's scoring with the semantic-only rule (the
-/// geometric rules cost a centre-field forward per eligible candidate, slow on a CPU).
-pub fn default_reward() -> ScoringConfig {
-    ScoringConfig {
-        rule: RewardRule::SemanticOnly,
-        ..ScoringConfig::default()
-    }
-}
-
 /// A configuration file as written: every part optional.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -99,7 +90,7 @@ impl ConfigFile {
         RunConfig {
             dataset,
             train: self.train.unwrap_or_default(),
-            reward: self.reward.unwrap_or_else(default_reward),
+            reward: self.reward.unwrap_or_default(),
         }
     }
 }
@@ -155,6 +146,7 @@ pub fn check(path: &Path, bare: Section) -> Result<RunConfig, ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use foundobj_scoring::RewardRule;
 
     #[test]
     fn sections_bare_fields_and_the_rule_flag() {
@@ -178,7 +170,11 @@ mod tests {
         let c = parse(Path::new("t.toml"), "", Section::Train)
             .unwrap()
             .into_config(PathBuf::from("x"));
-        assert_eq!(c.reward.rule, RewardRule::SemanticOnly);
+        assert_eq!(
+            c.reward.rule,
+            RewardRule::Or,
+            "the reference's rule by default"
+        );
     }
 
     #[test]

@@ -9,9 +9,9 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-use foundobj_agent::rollout::{Sampled, run_task};
+use foundobj_agent::rollout::{Sampled, TaskInput, run_task, run_tasks};
 use foundobj_core::dataset::Dataset;
-use foundobj_scoring::{RewardScorer, WithBanks};
+use foundobj_scoring::{RewardScorer, SceneBank, WithBanks};
 
 use crate::config::TrainConfig;
 use crate::error::Result;
@@ -85,9 +85,35 @@ impl<'a> Trainer<'a> {
         self.learner.conclude()
     }
 
-    /// The plan's tasks, rolled out here in task order.
+    /// The plan's tasks, rolled out here: in lockstep, every merge step of all tasks scored
+    /// in one call, when every task brings its bank (then a verdict does not depend on the
+    /// order of the calls, and the result is the task-by-task one); else task by task.
     fn roll_out(&self, plan: &Plan) -> Result<Vec<Sampled>> {
         let config = self.learner.config();
+        if plan.tasks.iter().all(|t| t.bank.is_some()) {
+            let banks: Vec<SceneBank> = plan.tasks.iter().filter_map(|t| t.bank.clone()).collect();
+            let scorer = WithBanks {
+                inner: self.scorer,
+                banks: &banks,
+            };
+            let tasks: Vec<TaskInput<'_>> = (0..plan.tasks.len())
+                .map(|i| {
+                    let (prepared, features) = plan.task_scene(i);
+                    TaskInput {
+                        prepared,
+                        features,
+                        anchors: &plan.tasks[i].anchors,
+                        seed: plan.tasks[i].seed,
+                    }
+                })
+                .collect();
+            return Ok(run_tasks(
+                self.learner.policy(),
+                &tasks,
+                &scorer,
+                &config.rollout,
+            )?);
+        }
         (0..plan.tasks.len())
             .map(|i| {
                 let (prepared, features) = plan.task_scene(i);

@@ -235,7 +235,17 @@ impl CenterField {
         if sets.is_empty() {
             return Vec::new();
         }
-        let occ = occupancy(sets, self.config.grid);
+        // libtorch's CPU convolution takes its slow unfold path for a batch of one small grid
+        // (no oneDNN below batch 2 for 3×3×3 kernels on a 16³ grid): encode a lone sample
+        // twice, about three times faster than once.
+        let pair;
+        let encoded: &[&[[f32; 3]]] = if sets.len() == 1 && self.device() == tch::Device::Cpu {
+            pair = [sets[0], sets[0]];
+            &pair
+        } else {
+            sets
+        };
+        let occ = occupancy(encoded, self.config.grid);
         let device = self.device();
         tch::no_grad(|| {
             let (k, v) = self

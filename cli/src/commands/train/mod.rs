@@ -75,8 +75,9 @@ pub struct Args {
     /// How many iterations the rollouts may run ahead of the updates.
     #[arg(long)]
     pub max_policy_lag: Option<u64>,
-    /// Reward rule: or, and, geometric-only, semantic-only (the default). The geometric rules
-    /// run the centre field of --center-field.
+    /// Reward rule: or (the reference's, the default), and, geometric-only, semantic-only.
+    /// The geometric rules run the centre field of --center-field. A dataset without semantic
+    /// features trains with geometric-only unless a rule is given.
     #[arg(long)]
     pub reward_rule: Option<String>,
     /// Centre-field checkpoint for the geometric rules (default: the `small` checkpoint

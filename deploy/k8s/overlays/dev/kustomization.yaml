@@ -21,15 +21,6 @@ patches:
     target:
       kind: (StatefulSet|Deployment)
   - path: small.yaml
-  # The semantic-only reward: the geometric rules run the centre field on every eligible
-  # candidate, slow on a small CPU.
-  - target:
-      kind: Deployment
-      name: reward-server
-    patch: |-
-      - op: add
-        path: /spec/template/spec/containers/0/args/-
-        value: --rule=semantic-only
   # One rollout thread per actor, matching its CPU limit (the test fails loudly if the base's
   # arguments move).
   - target:

@@ -40,7 +40,7 @@ Budget 1 trains the full method for 200 iterations and every ablation for 25: th
 on the built-in dataset took 32 min on a shared 2-core machine (an iteration takes 0.7-12 s \
 with the semantic reward and 1.5-24 s with the geometric one, depending on the load). The full \
 method is --config's [train] and [reward] (default: foundobj train's defaults, the \
-semantic-only reward); ablations of a reward path that its rule does not run switch to the \
+reference's `or` reward); ablations of a reward path that its rule does not run switch to the \
 rule that runs only that path, and say so. Ground truth is read only to evaluate.")]
 pub struct QualityArgs {
     /// The dataset folder: its `train` split is trained on, `val` is held out (the built-in

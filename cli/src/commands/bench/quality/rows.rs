@@ -204,14 +204,14 @@ pub fn run_key(config: &RunConfig) -> anyhow::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use foundobj_scoring::ScoringConfig;
     use foundobj_training::TrainConfig;
-    use foundobj_training::run_config::default_reward;
 
     fn base() -> RunConfig {
         RunConfig {
             dataset: "d".into(),
             train: TrainConfig::default(),
-            reward: default_reward(),
+            reward: ScoringConfig::default(),
         }
     }
 
@@ -245,14 +245,21 @@ mod tests {
         let full = config("full");
         assert_eq!(full.train.iterations, 200);
         assert_eq!(full.reward, base().reward);
-        // The default base is semantic-only: the semantic-path ablations keep it, and the
-        // reference values of bank size and variant are the same run as semantic-only.
-        let sem = run_key(&config("semantic-only")).unwrap();
+        // The default base is the reference's `or`: the semantic-path ablations keep it, and
+        // the reference values of bank size and variant are one run.
+        assert_eq!(base().reward.rule, RewardRule::Or);
+        let reference = run_key(&config("cut-cost-official")).unwrap();
+        assert_eq!(config("cut-cost-official").reward.rule, RewardRule::Or);
         assert_eq!(config("semantic-only").train.iterations, 25);
-        assert_eq!(run_key(&config("cut-cost-official")).unwrap(), sem);
-        assert_eq!(run_key(&config("bank-20")).unwrap(), sem);
-        assert_ne!(run_key(&config("bank-10")).unwrap(), sem);
-        assert_eq!(config("bank-40").reward.cut_cost.bank_size, 40);
+        assert_eq!(run_key(&config("bank-20")).unwrap(), reference);
+        assert_ne!(run_key(&config("semantic-only")).unwrap(), reference);
+        assert_ne!(run_key(&config("bank-10")).unwrap(), reference);
+        let bank40 = config("bank-40");
+        assert_eq!(bank40.reward.cut_cost.bank_size, 40);
+        assert_eq!(
+            bank40.train.pseudo.top_k, 40,
+            "the reference's --topk sets both"
+        );
         assert_eq!(
             config("cut-cost-paper").reward.cut_cost.variant,
             CutCostVariant::Paper
