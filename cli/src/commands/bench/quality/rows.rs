@@ -264,17 +264,23 @@ mod tests {
             config("cut-cost-paper").reward.cut_cost.variant,
             CutCostVariant::Paper
         );
-        // eps only matters to the geometric path: those rows run geometric-only, and the
-        // reference eps is the geometric-only run.
+        // eps only matters to the geometric path, which `or` runs: those rows keep it, and
+        // the reference eps is the reference run.
         let eps = config("eps-0.02");
-        assert_eq!(eps.reward.rule, RewardRule::GeometricOnly);
+        assert_eq!(eps.reward.rule, RewardRule::Or);
         assert_eq!(eps.reward.verify.eps, 0.02);
-        assert_eq!(
-            run_key(&config("eps-0.05")).unwrap(),
-            run_key(&config("geometric-only")).unwrap()
-        );
+        assert_eq!(run_key(&config("eps-0.05")).unwrap(), reference);
         let label = &rows.iter().find(|r| r.name == "eps-0.1").unwrap().label;
-        assert_eq!(label, "DBSCAN eps 0.1 (geometric-only)");
+        assert_eq!(label, "DBSCAN eps 0.1");
+        // Under a base without the geometric path, they switch to the rule that runs it alone.
+        let mut semantic = base();
+        semantic.reward.rule = RewardRule::SemanticOnly;
+        let rows = super::rows(&["eps-0.1".to_string()], &semantic, 1.0).unwrap();
+        assert_eq!(
+            rows[0].config.as_ref().unwrap().reward.rule,
+            RewardRule::GeometricOnly
+        );
+        assert_eq!(rows[0].label, "DBSCAN eps 0.1 (geometric-only)");
     }
 
     #[test]
