@@ -48,6 +48,20 @@ pub struct PseudoConfig {
     /// so a bank is refreshed once per iteration from deduplicated masks (true). Off: the
     /// scorer fills its banks with the candidates it accepts (`reward.update_banks`).
     pub feed_banks: bool,
+    /// Which stored masks count toward a full bank: `all` (the reference: the bar tightens
+    /// only when the scene's store holds exactly `bank_size` masks, all semantic) or
+    /// `semantic` (when it holds `bank_size` semantic masks, whatever else it holds).
+    pub bank_counts: BankCounts,
+}
+
+/// Which of a scene's stored masks count toward a full cost bank ([`PseudoConfig::bank_counts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BankCounts {
+    /// Every stored mask, semantic or not (REFERENCE §4.3).
+    All,
+    /// The semantic masks only.
+    Semantic,
 }
 
 impl Default for PseudoConfig {
@@ -60,6 +74,7 @@ impl Default for PseudoConfig {
             ncut_dedup: true,
             ncut_score: 100.0,
             feed_banks: true,
+            bank_counts: BankCounts::All,
         }
     }
 }
@@ -144,7 +159,8 @@ impl PseudoStore {
     }
 
     /// The cost bank `scene`'s masks make (REFERENCE §4.3): its semantic masks with their
-    /// scores, and how many masks it holds in all.
+    /// scores, and how many masks it holds in all (or how many semantic ones, with
+    /// [`BankCounts::Semantic`]).
     pub fn bank(&self, scene: &str) -> StoreBank {
         let masks = self.masks(scene);
         StoreBank {
@@ -156,7 +172,10 @@ impl PseudoStore {
                     score: m.score,
                 })
                 .collect(),
-            store_masks: masks.len(),
+            store_masks: match self.config.bank_counts {
+                BankCounts::All => masks.len(),
+                BankCounts::Semantic => masks.iter().filter(|m| m.semantic).count(),
+            },
         }
     }
 
@@ -369,6 +388,8 @@ mod tests {
         assert_eq!(bank.masks[0].region, [base.clone(), vec![29]].concat());
         assert_eq!(bank.store_masks, 2);
         assert_eq!(store.bank("unknown"), StoreBank::default());
+        store.config.bank_counts = BankCounts::Semantic;
+        assert_eq!(store.bank("s").store_masks, 1);
     }
 
     #[test]

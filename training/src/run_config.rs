@@ -187,6 +187,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bogus"), "{e}");
+        // A partial cut-cost section keeps the other defaults; a typo in it is named.
+        let f = parse(
+            Path::new("t.toml"),
+            "[reward.cut_cost]\nbank_size = 10\n",
+            Section::Train,
+        )
+        .unwrap();
+        let cut = f.reward.unwrap().cut_cost;
+        assert_eq!(cut.bank_size, 10);
+        assert_eq!(cut.default_threshold, 0.5);
+        let e = parse(
+            Path::new("t.toml"),
+            "[reward.cut_cost]\nbank_sise = 10\n",
+            Section::Train,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("bank_sise"), "{e}");
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.toml");
         std::fs::write(&path, "[train]\nscenes_per_batch = 0\n").unwrap();

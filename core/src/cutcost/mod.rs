@@ -66,8 +66,11 @@ pub enum CutCostVariant {
     Paper,
 }
 
-/// Parameters of the semantic reward. [`Default`] gives the official reference constants.
+/// Parameters of the semantic reward. [`Default`] gives the official reference constants; a
+/// partial description takes the defaults for what it leaves out, and an unknown field is
+/// refused by name.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CutCostConfig {
     /// Affinity and cost definition.
     pub variant: CutCostVariant,
