@@ -45,8 +45,9 @@ fn label_free_resumable_and_exportable() {
 
     let run_a = tmp.path().join("run_a");
     let run_b = tmp.path().join("run_b");
+    let mut summaries = Vec::new();
     for (data, run) in [(&with_gt, &run_a), (&without_gt, &run_b)] {
-        foundobj(&[
+        let out = foundobj(&[
             "train",
             "--single-process",
             "--dataset",
@@ -62,7 +63,20 @@ fn label_free_resumable_and_exportable() {
             "--eval-every",
             "1",
         ]);
+        summaries.push(String::from_utf8_lossy(&out.stdout).to_string());
     }
+    // The summary shows the agent-only AP of every evaluation (only with GT).
+    assert!(
+        summaries[0].contains("agent-only AP50 by evaluation: ")
+            && summaries[0].matches("(it ").count() == 3,
+        "{}",
+        summaries[0]
+    );
+    assert!(
+        !summaries[1].contains("agent-only AP50"),
+        "{}",
+        summaries[1]
+    );
     let (a, b) = (pseudo_files(&run_a), pseudo_files(&run_b));
     assert_eq!(a, b, "pseudo labels differ with and without gt/");
     let ncut = |run: &Path| std::fs::read_dir(run.join("pseudo/ncut")).unwrap().count();

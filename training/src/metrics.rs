@@ -101,6 +101,46 @@ pub fn column(name: &str) -> Option<usize> {
     COLUMNS.iter().position(|c| *c == name)
 }
 
+/// The rows of a `metrics.csv` written by this version (read only). Errors name the file and
+/// the line.
+pub fn read_rows(path: &Path) -> Result<Vec<MetricsRow>> {
+    let text = std::fs::read_to_string(path).map_err(|e| TrainingError::io(path, e))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    if header != COLUMNS.join(",") {
+        return Err(TrainingError::Corrupt(format!(
+            "{}: header differs from this version's columns",
+            path.display()
+        )));
+    }
+    let mut rows = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let mut row = MetricsRow::default();
+        for (i, cell) in line.split(',').enumerate().take(COLUMNS.len()) {
+            if !cell.is_empty() {
+                row.0[i] = Some(cell.parse().map_err(|_| {
+                    TrainingError::Corrupt(format!(
+                        "{}: line {}: column {} is not a number: {cell:?}",
+                        path.display(),
+                        n + 2,
+                        COLUMNS[i]
+                    ))
+                })?);
+            }
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// `(iteration, value)` of every row that has `column` (an evaluation column is set only on
+/// the iterations that evaluated).
+pub fn series(rows: &[MetricsRow], column: &str) -> Vec<(u64, f64)> {
+    rows.iter()
+        .filter_map(|r| Some((r.get("iteration")? as u64, r.get(column)?)))
+        .collect()
+}
+
 /// Appends rows to `metrics.csv`, keeping every row in memory for the plots.
 #[derive(Debug)]
 pub struct MetricsLog {
@@ -115,33 +155,8 @@ impl MetricsLog {
     pub fn open(path: &Path, keep_up_to: Option<u64>) -> Result<Self> {
         let mut rows = Vec::new();
         if let (Some(limit), true) = (keep_up_to, path.is_file()) {
-            let text = std::fs::read_to_string(path).map_err(|e| TrainingError::io(path, e))?;
-            let mut lines = text.lines();
-            let header = lines.next().unwrap_or_default();
-            if header != COLUMNS.join(",") {
-                return Err(TrainingError::Corrupt(format!(
-                    "{}: header differs from this version's columns",
-                    path.display()
-                )));
-            }
-            for (n, line) in lines.enumerate() {
-                let mut row = MetricsRow::default();
-                for (i, cell) in line.split(',').enumerate().take(COLUMNS.len()) {
-                    if !cell.is_empty() {
-                        row.0[i] = Some(cell.parse().map_err(|_| {
-                            TrainingError::Corrupt(format!(
-                                "{}: line {}: column {} is not a number: {cell:?}",
-                                path.display(),
-                                n + 2,
-                                COLUMNS[i]
-                            ))
-                        })?);
-                    }
-                }
-                if row.get("iteration").is_some_and(|it| it <= limit as f64) {
-                    rows.push(row);
-                }
-            }
+            rows = read_rows(path)?;
+            rows.retain(|row| row.get("iteration").is_some_and(|it| it <= limit as f64));
         }
         let log = MetricsLog {
             path: path.to_path_buf(),

@@ -208,6 +208,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
 }
 
+/// The agent-only AP50 of every evaluation of a run, for the final summary: `agent-only AP50
+/// by evaluation: 0.003 (it 1) → 0.078 (it 50)`; `None` before any evaluation.
+pub fn agent_ap50_history(rows: &[foundobj_training::metrics::MetricsRow]) -> Option<String> {
+    let points = foundobj_training::metrics::series(rows, "agent_ap50");
+    if points.is_empty() {
+        return None;
+    }
+    let steps: Vec<String> = points
+        .iter()
+        .map(|(it, ap)| format!("{ap:.3} (it {it})"))
+        .collect();
+    Some(format!(
+        "agent-only AP50 by evaluation: {}",
+        steps.join(" → ")
+    ))
+}
+
 /// Writes the built-in synthetic dataset (`foundobj synth scenes` with its defaults) at `at`:
 /// what `train` does when `data/synthetic` is absent.
 pub fn synthesise_builtin(at: &Path) -> anyhow::Result<()> {

@@ -56,5 +56,8 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig, dataset: Dataset) -> any
             r.agent.ap25
         );
     }
+    if let Some(history) = super::agent_ap50_history(trainer.metrics().rows()) {
+        println!("{history}");
+    }
     Ok(())
 }

@@ -762,6 +762,12 @@ fn summarise(
             f(a, "ap25")
         );
     }
+    if let Some(history) = foundobj_training::metrics::read_rows(&out.join("metrics.csv"))
+        .ok()
+        .and_then(|rows| super::agent_ap50_history(&rows))
+    {
+        println!("{history}");
+    }
     println!("run folder: {}", out.display());
     Ok(())
 }
