@@ -82,6 +82,18 @@ impl RewardScorer for AtLeastThree {
     }
 }
 
+/// Preparation that keeps every superpoint of the test grids possible.
+fn every_superpoint_possible() -> PrepareConfig {
+    PrepareConfig {
+        filter: foundobj_core::superpoint_stats::PossibleFilter {
+            min_voxels: 1,
+            height_min: -1.0,
+            ..foundobj_core::superpoint_stats::PossibleFilter::agent()
+        },
+        ..PrepareConfig::default()
+    }
+}
+
 fn small_policy() -> (nn::VarStore, PolicyNet) {
     tch::manual_seed(11);
     let vs = nn::VarStore::new(Device::Cpu);
@@ -100,14 +112,7 @@ fn small_policy() -> (nn::VarStore, PolicyNet) {
 #[test]
 fn trajectories_follow_the_reference_rules_and_replay_exactly() {
     let scene = grid_scene(6);
-    let config = PrepareConfig {
-        filter: foundobj_core::superpoint_stats::PossibleFilter {
-            min_voxels: 1,
-            height_min: -1.0,
-            ..foundobj_core::superpoint_stats::PossibleFilter::agent()
-        },
-        ..PrepareConfig::default()
-    };
+    let config = every_superpoint_possible();
     let prepared = PreparedScene::new(&scene, 5, &config).unwrap();
     assert_eq!(prepared.possible_ids().len(), 36);
     let (_vs, policy) = small_policy();
@@ -229,14 +234,7 @@ fn trajectories_follow_the_reference_rules_and_replay_exactly() {
 #[test]
 fn small_environments_are_skipped_and_bad_features_refused() {
     let scene = grid_scene(3);
-    let config = PrepareConfig {
-        filter: foundobj_core::superpoint_stats::PossibleFilter {
-            min_voxels: 1,
-            height_min: -1.0,
-            ..foundobj_core::superpoint_stats::PossibleFilter::agent()
-        },
-        ..PrepareConfig::default()
-    };
+    let config = every_superpoint_possible();
     let prepared = PreparedScene::new(&scene, 5, &config).unwrap();
     let (_vs, policy) = small_policy();
     let features = Tensor::randn([9, 16], (Kind::Float, Device::Cpu));
@@ -312,14 +310,7 @@ impl RewardScorer for Counting {
 
 #[test]
 fn tasks_in_lockstep_sample_what_each_task_samples_alone_in_fewer_calls() {
-    let config = PrepareConfig {
-        filter: foundobj_core::superpoint_stats::PossibleFilter {
-            min_voxels: 1,
-            height_min: -1.0,
-            ..foundobj_core::superpoint_stats::PossibleFilter::agent()
-        },
-        ..PrepareConfig::default()
-    };
+    let config = every_superpoint_possible();
     let scenes: Vec<PreparedScene> = (0..3)
         .map(|i| {
             let mut scene = grid_scene(5 + i);

@@ -182,6 +182,17 @@ impl CostBank {
         Ok(bank)
     }
 
+    /// The statistics of every region under `graph`, which must be built for this bank's
+    /// variant (checked for all regions before anything is judged).
+    fn region_stats<R: AsRef<[u32]>>(
+        &self,
+        graph: &AffinityGraph,
+        regions: &[R],
+    ) -> Result<Vec<RegionStats>> {
+        self.check_graph(graph)?;
+        regions.iter().map(|r| graph.stats(r.as_ref())).collect()
+    }
+
     /// Judges candidates without changing the bank (a bank fed from the store): official as
     /// [`CostBank::judge_batch`]; paper: ok iff the region is stored or its cost is strictly
     /// below the bar (the largest stored cost, `+∞` while the bank is not full), that is,
@@ -191,11 +202,7 @@ impl CostBank {
         graph: &AffinityGraph,
         regions: &[R],
     ) -> Result<Vec<SemanticVerdict>> {
-        self.check_graph(graph)?;
-        let stats = regions
-            .iter()
-            .map(|r| graph.stats(r.as_ref()))
-            .collect::<Result<Vec<_>>>()?;
+        let stats = self.region_stats(graph, regions)?;
         let mut state = self.lock();
         let threshold = self.threshold_locked(graph, &mut state)?;
         Ok(stats
@@ -356,11 +363,7 @@ impl CostBank {
         graph: &AffinityGraph,
         regions: &[R],
     ) -> Result<Vec<SemanticVerdict>> {
-        self.check_graph(graph)?;
-        let stats = regions
-            .iter()
-            .map(|r| graph.stats(r.as_ref()))
-            .collect::<Result<Vec<_>>>()?;
+        let stats = self.region_stats(graph, regions)?;
         let mut state = self.lock();
         match self.config.variant {
             CutCostVariant::Official => {
