@@ -472,6 +472,7 @@ fn trajectory_batch(dir: &Path) -> Result<()> {
         dones: vec![1u8].into(),
         region: u32_bytes([7]).into(),
         verdict: None,
+        success_at_default: false,
     };
     let batch = |trajectories: Vec<pb::Trajectory>| pb::TrajectoryBatch {
         task_id: 12,
