@@ -147,7 +147,9 @@ fn grpc_run_survives_a_killed_actor() {
 }
 
 #[test]
-fn one_actor_gives_the_single_process_metrics() {
+/// With the banks fed from the learner's store (the default), nothing a task draws or is told
+/// depends on which actor ran it or when: one actor and two give the single-process metrics.
+fn one_or_two_actors_give_the_single_process_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = dataset(tmp.path());
     let cfg = tmp.path().join("cfg.toml");
@@ -169,35 +171,37 @@ fn one_actor_gives_the_single_process_metrics() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let single = tmp.path().join("single");
-    let distributed = tmp.path().join("distributed");
     train(&single, &["--single-process"]);
-    train(&distributed, &["--actors", "1"]);
-    for name in [
-        "iteration",
-        "tasks",
-        "trajectories",
-        "kept_trajectories",
-        "skipped_anchors",
-        "success_rate",
-        "success_rate_at_default",
-        "mean_return",
-        "candidates_scored",
-        "loss",
-        "loss_surrogate",
-        "loss_critic",
-        "entropy_seed",
-        "entropy_merge",
-        "approx_kl",
-        "pseudo_masks",
-        "pseudo_ap50",
-    ] {
-        assert_eq!(
-            column(&single, name),
-            column(&distributed, name),
-            "metrics.csv column {name} differs"
-        );
+    for actors in ["1", "2"] {
+        let distributed = tmp.path().join(format!("distributed-{actors}"));
+        train(&distributed, &["--actors", actors]);
+        for name in [
+            "iteration",
+            "tasks",
+            "trajectories",
+            "kept_trajectories",
+            "skipped_anchors",
+            "success_rate",
+            "success_rate_at_default",
+            "mean_return",
+            "candidates_scored",
+            "loss",
+            "loss_surrogate",
+            "loss_critic",
+            "entropy_seed",
+            "entropy_merge",
+            "approx_kl",
+            "pseudo_masks",
+            "pseudo_ap50",
+        ] {
+            assert_eq!(
+                column(&single, name),
+                column(&distributed, name),
+                "metrics.csv column {name} differs with {actors} actor(s)"
+            );
+        }
+        assert_eq!(column(&distributed, "lag_max"), ["0", "1", "1"]);
     }
-    assert_eq!(column(&distributed, "lag_max"), ["0", "1", "1"]);
 }
 
 #[test]
