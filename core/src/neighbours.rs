@@ -19,6 +19,9 @@ use serde::{Deserialize, Serialize};
 use crate::csr::Csr;
 use crate::{Error, Result};
 
+/// The radius of the distance adjacency (REFERENCE §1.3), metres: what prepared scenes carry.
+pub const ADJACENCY_RADIUS: f32 = 0.05;
+
 /// Parameters of the superpoint graphs; defaults are the reference constants.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -39,7 +42,7 @@ impl Default for NeighbourParams {
             boundary_knn: 30,
             contact_radius: 0.1,
             min_contact_pairs: 30,
-            adjacency_radius: 0.05,
+            adjacency_radius: ADJACENCY_RADIUS,
         }
     }
 }

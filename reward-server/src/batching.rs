@@ -159,12 +159,7 @@ fn run(core: &ScoringCore, config: &BatchConfig, rx: &Receiver<Job>, metrics: &M
         let mut at = 0;
         for (job, &size) in jobs.iter().zip(&sizes) {
             for c in &all[at..at + size] {
-                banks.push(
-                    job.banks
-                        .iter()
-                        .find(|b| b.scene == c.scene)
-                        .map(|b| &b.bank),
-                );
+                banks.push(SceneBank::find(&job.banks, &c.scene));
             }
             at += size;
         }

@@ -4,8 +4,8 @@
 use std::sync::Mutex;
 
 use foundobj_core::Scene;
-use foundobj_core::cutcost::{AffinityGraph, CostBank, PREPARED_ADJACENCY_RADIUS};
-use foundobj_core::neighbours::{NeighbourParams, distance_adjacency};
+use foundobj_core::cutcost::{AffinityGraph, CostBank};
+use foundobj_core::neighbours::{ADJACENCY_RADIUS, NeighbourParams, distance_adjacency};
 use foundobj_core::superpoint_stats::SuperpointStats;
 use serde::{Deserialize, Serialize};
 
@@ -112,7 +112,7 @@ impl LoadedScene {
                 let radius = config.cut_cost.effective_adjacency_radius();
                 // The prepared scene carries the 0.05 m adjacency; another radius (the paper
                 // variant's 0.1 m) is computed from the points.
-                let computed = (radius != PREPARED_ADJACENCY_RADIUS)
+                let computed = (radius != ADJACENCY_RADIUS)
                     .then(|| {
                         distance_adjacency(
                             &scene.xyz,

@@ -55,6 +55,13 @@ pub struct SceneBank {
     pub bank: StoreBank,
 }
 
+impl SceneBank {
+    /// The bank `banks` bring for `scene`, if any.
+    pub fn find<'a>(banks: &'a [SceneBank], scene: &str) -> Option<&'a StoreBank> {
+        banks.iter().find(|b| b.scene == scene).map(|b| &b.bank)
+    }
+}
+
 /// Evidence of the geometric path.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GeometricEvidence {
@@ -355,7 +362,7 @@ impl ScoringCore {
     ) -> Vec<Result<ScoreResult>> {
         let per: Vec<Option<&StoreBank>> = candidates
             .iter()
-            .map(|c| banks.iter().find(|b| b.scene == c.scene).map(|b| &b.bank))
+            .map(|c| SceneBank::find(banks, &c.scene))
             .collect();
         self.score_banked(candidates, &per)
     }
@@ -437,9 +444,9 @@ impl ScoringCore {
         }
         let mut run = Vec::new();
         let mut points = Vec::new();
-        // Candidates the centre field must see: the first of each distinct key; the others
-        // (`copies`: index → index of the first) and cached ones are filled in afterwards.
-        let mut keys: Vec<Option<GeometricKey>> = vec![None; prepared.len()];
+        // Candidates the centre field must see: the first of each distinct key (`first`: key
+        // → index); the others (`copies`: index → index of the first) and cached ones are
+        // filled in afterwards.
         let mut first: HashMap<GeometricKey, usize> = HashMap::new();
         let mut copies: Vec<(usize, usize)> = Vec::new();
         let use_cache = self.config.geometric_cache > 0;
@@ -462,10 +469,10 @@ impl ScoringCore {
                 }));
                 continue;
             }
-            let mut key = candidates[i].superpoints.clone();
-            key.sort_unstable();
-            let key = (scene.generation, key);
             if use_cache {
+                let mut sorted = candidates[i].superpoints.clone();
+                sorted.sort_unstable();
+                let key = (scene.generation, sorted);
                 let hit = self.cache().get(&key).cloned();
                 if let Some(evidence) = hit {
                     out[i] = Ok(Some(evidence));
@@ -477,9 +484,8 @@ impl ScoringCore {
                     self.geometric_counts[0].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     continue;
                 }
-                first.insert(key.clone(), i);
+                first.insert(key, i);
             }
-            keys[i] = Some(key);
             run.push(i);
             points.push(eligibility::voxel_points(
                 scene,
@@ -514,11 +520,11 @@ impl ScoringCore {
                 if use_cache {
                     let limit = self.config.geometric_cache;
                     let mut c = self.cache();
-                    if c.len() + run.len() > limit {
+                    if c.len() + first.len() > limit {
                         c.clear();
                     }
-                    for &i in &run {
-                        if let (Some(key), Ok(Some(e))) = (keys[i].take(), &out[i]) {
+                    for (key, i) in first {
+                        if let Ok(Some(e)) = &out[i] {
                             c.insert(key, e.clone());
                         }
                     }

@@ -154,11 +154,8 @@ impl CutCostConfig {
     /// [`CutCostConfig::adjacency_radius`]).
     pub fn effective_adjacency_radius(&self) -> f32 {
         self.adjacency_radius.unwrap_or(match self.variant {
-            CutCostVariant::Official => PREPARED_ADJACENCY_RADIUS,
+            CutCostVariant::Official => crate::neighbours::ADJACENCY_RADIUS,
             CutCostVariant::Paper => 0.1,
         })
     }
 }
-
-/// The radius of the distance adjacency prepared scenes carry (REFERENCE §1.3), metres.
-pub const PREPARED_ADJACENCY_RADIUS: f32 = 0.05;

@@ -235,9 +235,9 @@ impl CenterField {
         if sets.is_empty() {
             return Vec::new();
         }
-        // libtorch's CPU convolution takes its slow unfold path for a batch of one small grid
-        // (no oneDNN below batch 2 for 3×3×3 kernels on a 16³ grid): encode a lone sample
-        // twice, about three times faster than once.
+        // libtorch's CPU convolution takes another path (unfold and GEMM, not oneDNN) for a
+        // batch of one small grid, which rounds differently: a lone sample is encoded as a
+        // pair, so that its field is bit for bit what it would be in any batch.
         let pair;
         let encoded: &[&[[f32; 3]]] = if sets.len() == 1 && self.device() == tch::Device::Cpu {
             pair = [sets[0], sets[0]];
