@@ -26,6 +26,7 @@ fn project_writes_features_and_resumes() {
             provenance: "test".into(),
             splits: Default::default(),
             without_features: Vec::new(),
+            synth_generator: None,
         },
     )
     .unwrap();

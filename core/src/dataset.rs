@@ -53,6 +53,10 @@ pub struct DatasetManifest {
     /// them.
     #[serde(default)]
     pub without_features: Vec<String>,
+    /// The scan simulator's version, for a dataset `foundobj synth scenes --fidelity scan`
+    /// made (its frames are in that version's format).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub synth_generator: Option<String>,
 }
 
 /// An open dataset folder: its root and its manifest.

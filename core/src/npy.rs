@@ -215,6 +215,32 @@ fn integers<R: Read>(npy: NpyFile<R>, tc: TypeChar, size: u64, path: &Path) -> R
     Ok(data)
 }
 
+/// Writes a little-endian float32 array of `shape` (C order) to `path`.
+pub fn write_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
+    let expected: u64 = shape.iter().product();
+    if expected != data.len() as u64 {
+        return Err(Error::invalid(format!(
+            "{}: shape {shape:?} holds {expected} values, got {}",
+            path.display(),
+            data.len()
+        )));
+    }
+    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+    let mut out = std::io::BufWriter::new(file);
+    use npyz::WriterBuilder;
+    let mut writer = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(&mut out)
+        .begin_nd()
+        .map_err(|e| Error::io(path, e))?;
+    writer
+        .extend(data.iter().copied())
+        .map_err(|e| Error::io(path, e))?;
+    writer.finish().map_err(|e| Error::io(path, e))?;
+    std::io::Write::flush(&mut out).map_err(|e| Error::io(path, e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

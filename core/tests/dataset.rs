@@ -29,6 +29,7 @@ fn manifest(dim: usize) -> DatasetManifest {
         provenance: "core/tests/dataset.rs".into(),
         splits: BTreeMap::new(),
         without_features: vec![],
+        synth_generator: None,
     }
 }
 

@@ -9,7 +9,7 @@ use foundobj_core::dataset::Dataset;
 use foundobj_core::gt::read_gt;
 use foundobj_core::import::foundobj::{list_scenes, parse_neighbour_binary, read_neighbour_binary};
 use foundobj_core::import::scannet::{ScanSuperpoints, import_scan, read_label_map};
-use foundobj_core::import::synthetic::{SynthDatasetParams, write_synthetic_dataset};
+use foundobj_core::import::synthetic::{Fidelity, SynthDatasetParams, write_synthetic_dataset};
 use foundobj_core::import::{foundobj, open_or_create, plain};
 use foundobj_core::ply::{PlyEncoding, read_ply, write_ply};
 use foundobj_core::prepare::PrepareConfig;
@@ -305,6 +305,7 @@ fn small_synth(seed: u64) -> SynthDatasetParams {
         },
         features: FeatureParams::default(),
         prepare: PrepareConfig::default(),
+        fidelity: Fidelity::Parts,
         force: false,
     }
 }

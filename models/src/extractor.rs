@@ -17,7 +17,7 @@
 
 use std::path::{Path, PathBuf};
 
-use foundobj_core::features::ColorImage;
+use foundobj_core::features::{ColorImage, FrameFiles};
 use tch::{CModule, Device, Kind, Tensor};
 
 /// ImageNet's channel means (what DINOv2 was trained with).
@@ -118,7 +118,59 @@ impl Preprocess {
 
 enum Kind2d {
     TorchScript(CModule),
-    Rgb { patch: i64 },
+    Rgb {
+        patch: i64,
+    },
+    /// Maps computed elsewhere, one `[C, h, w]` float array per frame in
+    /// `FRAMES/<scene>/features/<frame>.npy`.
+    Precomputed,
+}
+
+/// The precomputed map of a frame: `FRAMES/<scene>/features/<stem>.npy` beside its `color/`.
+pub fn precomputed_map_path(frame: &FrameFiles) -> PathBuf {
+    let scene_dir = frame
+        .color
+        .parent()
+        .and_then(Path::parent)
+        .unwrap_or_else(|| Path::new("."));
+    scene_dir
+        .join("features")
+        .join(format!("{}.npy", frame.stem))
+}
+
+/// Reads and checks one precomputed map: a finite float `[C, h, w]` array.
+fn read_map(frame: &FrameFiles) -> Result<(Vec<f32>, [usize; 3]), FeatureError> {
+    let path = precomputed_map_path(frame);
+    let bad = |problem: String| {
+        FeatureError::Input(format!(
+            "frame {} ({}): {problem}",
+            frame.stem,
+            path.display()
+        ))
+    };
+    if !path.is_file() {
+        return Err(bad(
+            "no precomputed feature map (expected a [C, h, w] float32 .npy)".into(),
+        ));
+    }
+    let arr = foundobj_core::npy::read_f32(&path)?;
+    let shape = arr.shape.clone();
+    let [c, h, w] = shape[..] else {
+        return Err(bad(format!("shape {shape:?}, expected [C, h, w]")));
+    };
+    if c == 0 || h == 0 || w == 0 {
+        return Err(bad(format!("empty shape {shape:?}")));
+    }
+    if let Some(i) = arr.data.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!(
+            "value {} at channel {}, row {}, column {} is not finite",
+            arr.data[i],
+            i / (h * w),
+            (i / w) % h,
+            i % w
+        )));
+    }
+    Ok((arr.data, [c, h, w]))
 }
 
 /// A loaded extractor on a device.
@@ -209,6 +261,80 @@ impl Extractor {
         })
     }
 
+    /// The `precomputed` extractor: the maps under `frames` (`<scene>/features/<frame>.npy`,
+    /// `[C, h, w]` float32). `C` is read from the first map found; every other must match.
+    pub fn precomputed(frames: &Path, device: Device) -> Result<Extractor, FeatureError> {
+        let first = first_map(frames)?.ok_or_else(|| {
+            FeatureError::Input(format!(
+                "--extractor precomputed: no feature map under {} (expected \
+                 <scene>/features/<frame>.npy beside <scene>/color/)",
+                frames.display()
+            ))
+        })?;
+        let arr = foundobj_core::npy::read_f32(&first)?;
+        let [c, _, _] = arr.shape[..] else {
+            return Err(FeatureError::Input(format!(
+                "{}: shape {:?}, expected [C, h, w]",
+                first.display(),
+                arr.shape
+            )));
+        };
+        Ok(Extractor {
+            kind: Kind2d::Precomputed,
+            preprocess: Preprocess {
+                size: None,
+                ..Preprocess::default()
+            },
+            device,
+            dim: c,
+            description: format!("precomputed maps, dim {c}"),
+        })
+    }
+
+    /// Feature maps `[B, C, h, w]` of `frames` (whose colour images are `images`): read from
+    /// disk for the precomputed extractor, computed from the images otherwise.
+    pub fn extract_frames(
+        &self,
+        frames: &[&FrameFiles],
+        images: &[&ColorImage],
+    ) -> Result<Tensor, FeatureError> {
+        if !matches!(self.kind, Kind2d::Precomputed) {
+            return self.extract(images);
+        }
+        let mut maps = Vec::with_capacity(frames.len());
+        let mut first: Option<(&FrameFiles, [usize; 3])> = None;
+        for f in frames {
+            let (data, shape) = read_map(f)?;
+            if shape[0] != self.dim {
+                return Err(FeatureError::Input(format!(
+                    "frame {} ({}): {} channels, but the scene's first map has {}",
+                    f.stem,
+                    precomputed_map_path(f).display(),
+                    shape[0],
+                    self.dim
+                )));
+            }
+            match first {
+                Some((g, s)) if s != shape => {
+                    return Err(FeatureError::Input(format!(
+                        "frame {} has a {shape:?} map but frame {} a {s:?} one (one map size \
+                         per batch)",
+                        f.stem, g.stem
+                    )));
+                }
+                None => first = Some((f, shape)),
+                _ => {}
+            }
+            maps.push(Tensor::from_slice(&data).view([
+                1,
+                shape[0] as i64,
+                shape[1] as i64,
+                shape[2] as i64,
+            ]));
+        }
+        Ok(Tensor::cat(&maps, 0).to_device(self.device))
+    }
+
     /// Feature dimension `C`.
     pub fn feature_dim(&self) -> usize {
         self.dim
@@ -227,10 +353,17 @@ impl Extractor {
 
     /// Feature maps `[B, C, h, w]` (float, on the extractor's device) of equally sized frames.
     pub fn extract(&self, images: &[&ColorImage]) -> Result<Tensor, FeatureError> {
+        if matches!(self.kind, Kind2d::Precomputed) {
+            return Err(FeatureError::Input(
+                "the precomputed extractor reads maps per frame (extract_frames), not from images"
+                    .into(),
+            ));
+        }
         let x = self.preprocess.apply(images, self.device)?;
         let out = tch::no_grad(|| -> Result<Tensor, FeatureError> {
             Ok(match &self.kind {
                 Kind2d::TorchScript(module) => module.forward_ts(&[x])?,
+                Kind2d::Precomputed => unreachable!("refused above"),
                 Kind2d::Rgb { patch } => {
                     let k = [*patch, *patch];
                     let mean = x.avg_pool2d(k, k, [0, 0], false, true, None);
@@ -251,4 +384,32 @@ impl Extractor {
         }
         Ok(out.to_kind(Kind::Float))
     }
+}
+
+/// The first `<scene>/features/*.npy` under `frames`, scenes and frames in name order.
+fn first_map(frames: &Path) -> Result<Option<PathBuf>, FeatureError> {
+    let list = |dir: &Path| -> Result<Vec<PathBuf>, FeatureError> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| foundobj_core::Error::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        v.sort();
+        Ok(v)
+    };
+    if !frames.is_dir() {
+        return Ok(None);
+    }
+    for scene in list(frames)? {
+        let dir = scene.join("features");
+        if !dir.is_dir() {
+            continue;
+        }
+        if let Some(p) = list(&dir)?
+            .into_iter()
+            .find(|p| p.extension().is_some_and(|e| e == "npy"))
+        {
+            return Ok(Some(p));
+        }
+    }
+    Ok(None)
 }

@@ -181,7 +181,8 @@ pub fn project_scene(
             })
             .collect::<Result<_, _>>()?;
         let images: Vec<_> = loaded.iter().map(|(img, _)| img).collect();
-        let maps = extractor.extract(&images)?;
+        let files: Vec<_> = batch.iter().map(|&i| &frames.frames[i]).collect();
+        let maps = extractor.extract_frames(&files, &images)?;
         let (mh, mw) = (maps.size()[2] as u32, maps.size()[3] as u32);
         for (b, (img, hits)) in loaded.iter().enumerate() {
             // [h·w, C] rows of this frame's map.

@@ -22,6 +22,7 @@ fn dataset(root: &std::path::Path) -> Dataset {
             provenance: "reward-server tests".into(),
             splits: Default::default(),
             without_features: Vec::new(),
+            synth_generator: None,
         },
     )
     .unwrap();

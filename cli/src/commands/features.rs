@@ -10,6 +10,7 @@ use clap::Subcommand;
 use foundobj_core::dataset::Dataset;
 use foundobj_core::features::record::{read_record, write_record};
 use foundobj_core::features::{ProjectionConfig, SceneFrames};
+use foundobj_core::import::synthetic::SCAN_GENERATOR;
 use foundobj_core::scene_file::{read_scene, write_scene};
 use foundobj_models::device::DeviceSpec;
 use foundobj_models::extractor::{Extractor, IMAGENET_MEAN, IMAGENET_STD, Preprocess};
@@ -34,7 +35,9 @@ pub struct ProjectArgs {
     #[arg(long)]
     pub frames: PathBuf,
     /// A TorchScript file mapping [B,3,H,W] to [B,C,h,w] (tools/export_dinov2.py makes
-    /// DINOv2's), or `rgb` for the built-in colour statistics per patch.
+    /// DINOv2's), `rgb` for the built-in colour statistics per patch, or `precomputed` for
+    /// maps computed elsewhere: one [C,h,w] float32 .npy per frame at
+    /// FRAMES/<scene>/features/<frame>.npy (the frame's colour file stem), covering the frame.
     #[arg(long)]
     pub extractor: String,
     /// Device: cpu, cuda, cuda:N or auto.
@@ -77,6 +80,31 @@ pub struct ProjectArgs {
     pub force: bool,
 }
 
+impl ProjectArgs {
+    /// The defaults of `foundobj features project --dataset DATASET --frames FRAMES
+    /// --extractor precomputed --device cpu`.
+    pub fn precomputed_at(dataset: &std::path::Path, frames: &std::path::Path) -> Self {
+        #[derive(clap::Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            args: ProjectArgs,
+        }
+        let (d, f) = (dataset.to_string_lossy(), frames.to_string_lossy());
+        <Wrapper as clap::Parser>::parse_from([
+            "features-project",
+            "--dataset",
+            &d,
+            "--frames",
+            &f,
+            "--extractor",
+            "precomputed",
+            "--device",
+            "cpu",
+        ])
+        .args
+    }
+}
+
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
@@ -96,11 +124,25 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     }
 }
 
-fn project(args: ProjectArgs) -> anyhow::Result<()> {
+/// Runs `foundobj features project` with `args`.
+pub fn project(args: ProjectArgs) -> anyhow::Result<()> {
     let mut dataset = Dataset::open(&args.dataset)?;
+    if let Some(generator) = &dataset.manifest().synth_generator
+        && generator != SCAN_GENERATOR
+    {
+        bail!(
+            "{} was made by scan generator {generator:?}, whose frames this version ({}) \
+             does not read; regenerate it: foundobj synth scenes --out {} --fidelity scan --force",
+            args.dataset.display(),
+            SCAN_GENERATOR,
+            args.dataset.display()
+        );
+    }
     let device = args.device.resolve()?;
     let extractor = if args.extractor == "rgb" {
         Extractor::rgb(args.rgb_patch, device)?
+    } else if args.extractor == "precomputed" {
+        Extractor::precomputed(&args.frames, device)?
     } else {
         let preprocess = Preprocess {
             size: Some(args.input_size),

@@ -5,12 +5,20 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Subcommand;
 use foundobj_core::Mesh;
-use foundobj_core::import::synthetic::{SynthDatasetParams, write_synthetic_dataset};
+use foundobj_core::baseline::{ncut_predictions, superpoint_masks};
+use foundobj_core::dataset::Dataset;
+use foundobj_core::gt::read_gt;
+use foundobj_core::import::synthetic::{
+    Fidelity, SynthDatasetParams, frames_dir, write_synthetic_dataset,
+};
+use foundobj_core::ncut::NcutConfig;
 use foundobj_core::ply::read_ply;
 use foundobj_core::prepare::PrepareConfig;
 use foundobj_core::synth::objects::{
     ObjectDataParams, SampleKind, generate_object_samples, write_sample,
 };
+use foundobj_core::synth::report::realism_report;
+use foundobj_core::synth::scan::ScanParams;
 use foundobj_core::synth::{FeatureParams, RoomParams};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -26,6 +34,24 @@ pub enum Command {
     /// any meshes given) on a floor, before a wall, among clutter, cut into the five sample
     /// kinds `object`, `box`, `fragment`, `crop`, `multi` (`DIR/<scene>/<kind>.ply` + `.json`).
     Objects(ObjectsArgs),
+    /// How much a dataset looks like a real scan (reads gt/: evaluation side): superpoints
+    /// straddling instances, the feature cosines of adjacent superpoints by how their objects
+    /// relate, the NCut baseline's AP and how its misses split.
+    Report(ReportArgs),
+}
+
+/// Arguments of `foundobj synth report`.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// The dataset folder (with gt/).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Only this split (default: every scene).
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `foundobj synth objects`.
@@ -78,6 +104,16 @@ pub struct ScenesArgs {
     /// Most vertices per room.
     #[arg(long, default_value_t = 150_000)]
     pub max_points: usize,
+    /// How rooms are made: `scan` sweeps a virtual RGB-D camera through each room and fuses
+    /// one mesh (objects melt into floor, walls and each other; frames and simulated
+    /// foundation-model feature maps under DIR/frames/, projected onto the superpoints as a
+    /// real scan's would be); `parts` gives every part its own mesh and class-prototype
+    /// superpoint features.
+    #[arg(long, default_value = "parts", value_parser = ["scan", "parts"])]
+    pub fidelity: String,
+    /// Frames the scan fuses per room (every second one is kept on disk; --fidelity scan).
+    #[arg(long, default_value_t = ScanParams::default().frames)]
+    pub scan_frames: usize,
     /// Replace a dataset already at --out.
     #[arg(long)]
     pub force: bool,
@@ -101,22 +137,81 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Scenes(args) => scenes(args),
         Command::Objects(args) => objects(args),
+        Command::Report(args) => report(args),
     }
 }
 
+fn report(args: ReportArgs) -> anyhow::Result<()> {
+    let dataset = Dataset::open(&args.dataset)
+        .with_context(|| format!("opening {}", args.dataset.display()))?;
+    let names = match &args.split {
+        Some(split) => dataset.split(split)?.to_vec(),
+        None => dataset.scene_names(),
+    };
+    let loaded = names
+        .par_iter()
+        .map(|name| -> anyhow::Result<_> {
+            let scene = dataset.load_scene(name)?;
+            let path = dataset
+                .gt_path(name)
+                .with_context(|| format!("scene {name} has no ground truth in gt/"))?;
+            let gt = read_gt(&path)?;
+            anyhow::ensure!(
+                gt.len() == scene.num_points(),
+                "{}: {} values for {} points",
+                path.display(),
+                gt.len(),
+                scene.num_points()
+            );
+            let ncut = ncut_predictions(&scene, &NcutConfig::default())?;
+            let floor = superpoint_masks(&scene, 100);
+            Ok((scene, gt, ncut, floor))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let refs: Vec<_> = loaded
+        .iter()
+        .map(|(s, g, n, f)| (s, g.as_slice(), n, f))
+        .collect();
+    let report = realism_report(&refs)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{report}");
+    }
+    Ok(())
+}
+
 fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
+    let scan = args.fidelity == "scan";
     let params = SynthDatasetParams {
         scenes: args.scenes,
         seed: args.seed,
         val_scenes: args.val_scenes,
-        room: RoomParams {
-            min_points: args.min_points,
-            max_points: args.max_points,
-            ..RoomParams::default()
+        room: if scan {
+            // A scan's vertex count follows from the room's surface, not from a budget.
+            RoomParams::scanned()
+        } else {
+            RoomParams {
+                min_points: args.min_points,
+                max_points: args.max_points,
+                ..RoomParams::default()
+            }
+        },
+        fidelity: if scan {
+            Fidelity::Scan(ScanParams {
+                frames: args.scan_frames,
+                ..ScanParams::default()
+            })
+        } else {
+            Fidelity::Parts
         },
         features: FeatureParams {
             dim: args.feature_dim,
-            ..FeatureParams::default()
+            ..if scan {
+                FeatureParams::scanned()
+            } else {
+                FeatureParams::default()
+            }
         },
         prepare: PrepareConfig::default(),
         force: args.force,
@@ -140,6 +235,15 @@ fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
         )
     })?;
     bar.finish_and_clear();
+    if scan && args.feature_dim > 0 {
+        // The scenes' features come from the frames' maps through the projection, exactly
+        // as a real scan's would.
+        super::features::project(super::features::ProjectArgs::precomputed_at(
+            &args.out,
+            &frames_dir(&args.out),
+        ))
+        .context("projecting the simulated feature maps")?;
+    }
     eprintln!(
         "wrote {} scenes to {} in {:.1} s",
         dataset.scene_names().len(),

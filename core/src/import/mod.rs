@@ -40,6 +40,7 @@ pub fn open_or_create(root: &Path, feature_dim: usize, provenance: &str) -> Resu
                 provenance: provenance.to_string(),
                 splits: Default::default(),
                 without_features: Vec::new(),
+                synth_generator: None,
             },
         )
     }

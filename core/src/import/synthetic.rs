@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use crate::dataset::{Dataset, DatasetManifest};
 use crate::prepare::{PrepareConfig, prepare_scene};
+use crate::synth::scan::{ScanParams, scan_room, write_frames};
 use crate::synth::{FeatureParams, RoomParams, generate_room, simulate_sp_features};
 use crate::{Error, Result};
 
@@ -26,8 +27,31 @@ pub struct SynthDatasetParams {
     pub features: FeatureParams,
     /// Superpoint and graph parameters.
     pub prepare: PrepareConfig,
+    /// How the rooms are made.
+    pub fidelity: Fidelity,
     /// Replace an existing dataset at the output folder.
     pub force: bool,
+}
+
+/// How synthetic rooms are made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fidelity {
+    /// Scanned: a virtual RGB-D sweep fused into one mesh ([`crate::synth::scan`]); the
+    /// frames and simulated feature maps are written under `DATASET/frames/`, and the scenes
+    /// get `sp_feature` only from the feature projection run on them afterwards.
+    Scan(ScanParams),
+    /// The parts generator: every part its own mesh, class-prototype features per superpoint
+    /// ([`crate::synth::simulate_sp_features`]).
+    Parts,
+}
+
+/// The generator version written into a scanned dataset's manifest; commands that read its
+/// frames refuse another.
+pub const SCAN_GENERATOR: &str = "scan-1";
+
+/// Where a synthetic dataset keeps its frames.
+pub fn frames_dir(dataset_root: &Path) -> std::path::PathBuf {
+    dataset_root.join("frames")
 }
 
 /// A well-mixed 64-bit seed for item `i` of stream `stream` under `seed` (splitmix64).
@@ -60,7 +84,7 @@ pub fn write_synthetic_dataset(
                 out.display()
             )));
         }
-        for sub in ["scenes", "gt"] {
+        for sub in ["scenes", "gt", "frames", "features"] {
             let dir = out.join(sub);
             if dir.exists() {
                 std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -89,11 +113,27 @@ pub fn write_synthetic_dataset(
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "synth".into()),
-            feature_dim: features.dim,
-            provenance: format!(
-                "foundobj synth scenes --scenes {} --seed {}",
-                params.scenes, params.seed
-            ),
+            // Scanned rooms get their features from the projection run afterwards.
+            feature_dim: match params.fidelity {
+                Fidelity::Scan(_) => 0,
+                Fidelity::Parts => features.dim,
+            },
+            provenance: match &params.fidelity {
+                Fidelity::Scan(scan) => format!(
+                    "foundobj synth scenes --scenes {} --seed {} --fidelity scan; generator \
+                     {SCAN_GENERATOR}; room {:?}; scan {scan:?}; features {features:?}",
+                    params.scenes, params.seed, params.room
+                ),
+                Fidelity::Parts => format!(
+                    "foundobj synth scenes --scenes {} --seed {} --fidelity parts; room {:?}; \
+                     features {features:?}",
+                    params.scenes, params.seed, params.room
+                ),
+            },
+            synth_generator: match params.fidelity {
+                Fidelity::Scan(_) => Some(SCAN_GENERATOR.to_string()),
+                Fidelity::Parts => None,
+            },
             splits: Default::default(),
             without_features: Vec::new(),
         },
@@ -102,12 +142,20 @@ pub fn write_synthetic_dataset(
         .into_par_iter()
         .try_for_each(|i| -> Result<()> {
             let name = scene_name(i);
-            let room = generate_room(derive_seed(params.seed, 0, i as u64), &params.room)?;
+            let room_seed = derive_seed(params.seed, 0, i as u64);
+            let room = match &params.fidelity {
+                Fidelity::Scan(scan) => {
+                    let scanned = scan_room(room_seed, &params.room, scan, &features)?;
+                    write_frames(&frames_dir(out).join(&name), &scanned)?;
+                    scanned.room
+                }
+                Fidelity::Parts => generate_room(room_seed, &params.room)?,
+            };
             let prepared = prepare_scene(&name, &room.mesh, None, &params.prepare)?;
             let mut scene = prepared.scene;
             let k = scene.num_superpoints();
             // Dimension 0: no semantic features, as a user's scan without images.
-            if features.dim > 0 {
+            if features.dim > 0 && params.fidelity == Fidelity::Parts {
                 scene.sp_feature = Some(simulate_sp_features(
                     &room,
                     &scene.superpoint,

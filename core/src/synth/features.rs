@@ -12,7 +12,7 @@ use super::{FeatureParams, SynthRoom};
 use crate::{Error, Features, Result};
 
 /// SplitMix64 finaliser, to derive independent seeds from (seed, id) pairs.
-fn mix(a: u64, b: u64) -> u64 {
+pub(crate) fn mix(a: u64, b: u64) -> u64 {
     let mut z = a ^ b
         .wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add(0x632B_E59B_D9B4_E019);
@@ -22,14 +22,14 @@ fn mix(a: u64, b: u64) -> u64 {
 }
 
 /// A vector with i.i.d. N(0, 1/dim) entries (norm ≈ 1).
-fn gaussian(rng: &mut ChaCha8Rng, dim: usize) -> Vec<f32> {
+pub(crate) fn gaussian(rng: &mut ChaCha8Rng, dim: usize) -> Vec<f32> {
     let s = 1.0 / (dim as f32).sqrt();
     (0..dim)
         .map(|_| rng.sample::<f32, _>(StandardNormal) * s)
         .collect()
 }
 
-fn normalise(v: &mut [f32]) {
+pub(crate) fn normalise(v: &mut [f32]) {
     let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
     if n > 0.0 {
         v.iter_mut().for_each(|x| *x /= n);
@@ -37,7 +37,7 @@ fn normalise(v: &mut [f32]) {
 }
 
 /// Families of classes that look alike to a 2D foundation model.
-fn family(nyu40: u32) -> u64 {
+pub(crate) fn family(nyu40: u32) -> u64 {
     match nyu40 {
         1 | 2 | 22 => 1,           // wall, floor, ceiling
         5 | 6 => 2,                // chair, sofa
@@ -50,15 +50,31 @@ fn family(nyu40: u32) -> u64 {
     }
 }
 
+/// The furniture families of the calibration: tables with desks and counters,
+/// cabinets with shelves, refrigerators and other furniture, chairs with sofas and beds; wall,
+/// floor and ceiling are in none (each is told apart from the others).
+pub(crate) fn related_family(nyu40: u32) -> Option<u64> {
+    match nyu40 {
+        1 | 2 | 22 => None,
+        4 => Some(2),
+        c => Some(family(c)),
+    }
+}
+
 /// The unit prototype of NYU40 class `nyu40` for a dataset's `class_seed`.
 pub(crate) fn prototype(nyu40: u32, params: &FeatureParams) -> Vec<f32> {
+    prototype_in(nyu40, family(nyu40), params)
+}
+
+/// The unit prototype of class `nyu40` sharing `params.family_similarity` with family `fam`.
+pub(crate) fn prototype_in(nyu40: u32, fam: u64, params: &FeatureParams) -> Vec<f32> {
     let dim = params.dim;
     let mut own = gaussian(
         &mut ChaCha8Rng::seed_from_u64(mix(params.class_seed, u64::from(nyu40))),
         dim,
     );
     let shared = gaussian(
-        &mut ChaCha8Rng::seed_from_u64(mix(params.class_seed, 1_000_000 + family(nyu40))),
+        &mut ChaCha8Rng::seed_from_u64(mix(params.class_seed, 1_000_000 + fam)),
         dim,
     );
     normalise(&mut own);

@@ -28,6 +28,11 @@ pub(crate) enum Kind {
     Sink,
     Bathtub,
     OtherFurniture,
+    /// A pillow on a bed or a sofa (NYU40 pillow; not a benchmark class). Scanned rooms only.
+    Pillow,
+    /// Small clutter on furniture: boxes, books, a blanket (NYU40 otherprop; not evaluated).
+    /// Scanned rooms only.
+    Clutter,
 }
 
 impl Kind {
@@ -52,6 +57,8 @@ impl Kind {
             Kind::Sink => 34,
             Kind::Bathtub => 36,
             Kind::OtherFurniture => 39,
+            Kind::Pillow => 18,
+            Kind::Clutter => 40,
         }
     }
 
@@ -76,6 +83,8 @@ impl Kind {
             Kind::Sink => "sink",
             Kind::Bathtub => "bathtub",
             Kind::OtherFurniture => "otherfurniture",
+            Kind::Pillow => "pillow",
+            Kind::Clutter => "otherprop",
         }
     }
 }
@@ -194,6 +203,7 @@ pub(crate) fn build(kind: Kind, rng: &mut ChaCha8Rng, height: f32) -> Furniture 
         Kind::Picture => wall_items::picture(rng),
         Kind::Curtain => wall_items::curtain(rng, height, false),
         Kind::ShowerCurtain => wall_items::curtain(rng, height, true),
+        Kind::Pillow | Kind::Clutter => clutter_box(rng, [0.1, 0.35], [0.04, 0.25]),
     };
     Furniture {
         kind,
@@ -710,5 +720,39 @@ fn other(rng: &mut ChaCha8Rng) -> Built {
             }
             (parts, vec![c, legc], Mount::Free)
         }
+    }
+}
+
+/// A box of clutter with sides in `side` and height in `height`, metres.
+pub(crate) fn clutter_box(rng: &mut ChaCha8Rng, side: [f32; 2], height: [f32; 2]) -> Built {
+    let (w, d, h) = (
+        u(rng, side[0], side[1]),
+        u(rng, side[0], side[1]),
+        u(rng, height[0], height[1]),
+    );
+    let c = [
+        u(rng, 30.0, 230.0),
+        u(rng, 30.0, 230.0),
+        u(rng, 30.0, 230.0),
+    ];
+    (
+        vec![bx([-w / 2.0, -d / 2.0, 0.0], [w / 2.0, d / 2.0, h], 0)],
+        vec![c],
+        Mount::Free,
+    )
+}
+
+impl Furniture {
+    /// The height of the object's top surface over the local point `(x, y)`: the highest part
+    /// whose footprint holds it (`None` off the object).
+    pub fn top_at(&self, xy: [f32; 2]) -> Option<f32> {
+        self.parts
+            .iter()
+            .map(|p| p.shape.aabb())
+            .filter(|b| {
+                b.min[0] <= xy[0] && xy[0] <= b.max[0] && b.min[1] <= xy[1] && xy[1] <= b.max[1]
+            })
+            .map(|b| b.max[2])
+            .reduce(f32::max)
     }
 }

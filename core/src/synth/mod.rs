@@ -20,7 +20,9 @@ mod features;
 mod furniture;
 mod geometry;
 pub mod objects;
+pub mod report;
 mod room;
+pub mod scan;
 mod tessellate;
 mod wall_items;
 
@@ -48,6 +50,9 @@ pub struct RoomParams {
     pub color_noise: f32,
     /// Probability that the room holds a group of 2–4 touching same-class objects.
     pub touching_group_probability: f64,
+    /// Probability that the room also holds a group of 2–3 touching objects of related
+    /// classes (desk and table, cabinet and bookshelf, …); 0 for the parts generator.
+    pub related_group_probability: f64,
     /// Most random holes (spheres of 8–30 cm whose faces are dropped) per room.
     pub max_holes: usize,
     /// Probability of an unobserved region (upper part of a wall section and nearby ceiling).
@@ -73,6 +78,7 @@ impl Default for RoomParams {
             noise_sigma: 0.003,
             color_noise: 6.0,
             touching_group_probability: 0.9,
+            related_group_probability: 0.0,
             max_holes: 4,
             unobserved_probability: 0.5,
             min_room_size: 3.0,
@@ -84,6 +90,17 @@ impl Default for RoomParams {
 }
 
 impl RoomParams {
+    /// The rooms of the scan simulator: 2.5–5 m sides, as most ScanNet rooms, so that a fused
+    /// 2 cm surface stays near ScanNet's vertex counts (the point range is not used).
+    pub fn scanned() -> Self {
+        RoomParams {
+            min_room_size: 2.5,
+            max_room_size: 5.0,
+            related_group_probability: 1.0,
+            ..RoomParams::default()
+        }
+    }
+
     /// Checks the parameters for consistency.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::invalid(format!("RoomParams: {m}")));
@@ -115,6 +132,7 @@ impl RoomParams {
                 self.touching_group_probability,
             ),
             ("unobserved_probability", self.unobserved_probability),
+            ("related_group_probability", self.related_group_probability),
         ] {
             if !(0.0..=1.0).contains(&p) {
                 return bad(format!("{name} {p} is not a probability"));
@@ -244,6 +262,17 @@ impl Default for FeatureParams {
             family_similarity: 0.25,
             bleed_radius: 0.08,
             bleed_weight: 0.3,
+        }
+    }
+}
+
+impl FeatureParams {
+    /// The scan simulator's feature maps: related classes closer (DINOv2 puts a table near a
+    /// desk and a cabinet near a shelf); the rest as [`FeatureParams::default`].
+    pub fn scanned() -> Self {
+        FeatureParams {
+            family_similarity: 0.75,
+            ..FeatureParams::default()
         }
     }
 }

@@ -491,6 +491,49 @@ fn touching_group(theme: Theme, rng: &mut ChaCha8Rng, budget: usize, height: f32
     }
 }
 
+/// Two or three objects of related classes side by side, touching (a desk against a table, a
+/// cabinet beside a bookshelf, a chair beside a sofa, a refrigerator beside a cabinet, a toilet
+/// beside a sink): the pairs a 2-D foundation model confuses.
+fn related_group(theme: Theme, rng: &mut ChaCha8Rng, height: f32) -> Group {
+    use Kind::*;
+    let choices: &[&[Kind]] = match theme {
+        Theme::Office => &[
+            &[Desk, Table],
+            &[Cabinet, Bookshelf],
+            &[Bookshelf, Cabinet, OtherFurniture],
+        ],
+        Theme::Living => &[&[Sofa, Chair], &[Bookshelf, Cabinet], &[Table, Desk]],
+        Theme::Bedroom => &[
+            &[Cabinet, Bookshelf],
+            &[OtherFurniture, Cabinet],
+            &[Desk, Table],
+        ],
+        Theme::Kitchen => &[
+            &[Refrigerator, Cabinet],
+            &[Counter, Table],
+            &[Cabinet, OtherFurniture],
+        ],
+        Theme::Bathroom => &[&[Sink, Toilet], &[Cabinet, OtherFurniture]],
+    };
+    let kinds = choices[rng.random_range(0..choices.len())];
+    let objects: Vec<Furniture> = kinds
+        .iter()
+        .map(|&k| furniture::build(k, rng, height))
+        .collect();
+    let wall = objects
+        .iter()
+        .all(|f| matches!(f.mount, Mount::Wall { .. }));
+    Group {
+        members: row(objects),
+        mount: if wall {
+            Mount::Wall { gap: 0.0 }
+        } else {
+            Mount::Free
+        },
+        quarter_turns: true,
+    }
+}
+
 /// A bathtub, sometimes with its shower curtain hanging in front of it.
 fn bathtub_group(placer: &mut Placer, rng: &mut ChaCha8Rng, budget: usize) -> Group {
     let tub = placer.object(Kind::Bathtub, rng);
@@ -550,6 +593,18 @@ pub(crate) fn layout(rng: &mut ChaCha8Rng, params: &RoomParams) -> Result<Layout
             let budget = if target >= 3 { target - 1 } else { target };
             for _ in 0..6 {
                 let g = touching_group(theme, rng, budget, h);
+                if placer.place(g, 60, rng) {
+                    break;
+                }
+            }
+        }
+        // 1b. A touching group of related classes (scanned rooms).
+        if params.related_group_probability > 0.0
+            && rng.random_bool(params.related_group_probability)
+            && target >= placer.placed.len() + 3
+        {
+            for _ in 0..6 {
+                let g = related_group(theme, rng, h);
                 if placer.place(g, 60, rng) {
                     break;
                 }
@@ -621,6 +676,82 @@ pub(crate) fn layout(rng: &mut ChaCha8Rng, params: &RoomParams) -> Result<Layout
         "synth: could not place {} objects in a room (min_objects too large for the room size range {}..{} m)",
         params.min_objects, params.min_room_size, params.max_room_size
     )))
+}
+
+/// Puts clutter where a lived-in room has it (scanned rooms only): boxes and books on tables,
+/// desks, counters and low cabinets and shelves, pillows on sofas. Each item stands on the
+/// surface below its footprint, so the scan fuses it with its support.
+pub(crate) fn add_clutter(layout: &mut Layout, rng: &mut ChaCha8Rng) {
+    let mut items = Vec::new();
+    for p in &layout.placed {
+        let (count, side, height, kind) = match p.furn.kind {
+            Kind::Table | Kind::Desk | Kind::Counter => (
+                rng.random_range(0..=3),
+                [0.08, 0.35],
+                [0.03, 0.3],
+                Kind::Clutter,
+            ),
+            Kind::Cabinet | Kind::Bookshelf | Kind::OtherFurniture if p.aabb.max[2] < 1.3 => (
+                rng.random_range(0..=2),
+                [0.08, 0.3],
+                [0.05, 0.3],
+                Kind::Clutter,
+            ),
+            Kind::Sofa => (
+                rng.random_range(0..=2),
+                [0.3, 0.45],
+                [0.1, 0.16],
+                Kind::Pillow,
+            ),
+            _ => continue,
+        };
+        let local = p.furn.aabb();
+        for _ in 0..count {
+            let (parts, palette, mount) = furniture::clutter_box(rng, side, height);
+            let item = Furniture {
+                kind,
+                parts,
+                palette,
+                mount,
+            };
+            let ib = item.aabb();
+            let (hx, hy) = (ib.size(0) / 2.0 + 0.02, ib.size(1) / 2.0 + 0.02);
+            if local.size(0) < 2.0 * hx || local.size(1) < 2.0 * hy {
+                continue;
+            }
+            let x = u(rng, local.min[0] + hx, local.max[0] - hx);
+            // Pillows lean on the sofa's back (+y); other clutter anywhere on top.
+            let y = if kind == Kind::Pillow {
+                local.max[1] - hy - u(rng, 0.12, 0.25)
+            } else {
+                u(rng, local.min[1] + hy, local.max[1] - hy)
+            };
+            let Some(z) = [
+                [-1.0, -1.0],
+                [1.0, -1.0],
+                [-1.0, 1.0],
+                [1.0, 1.0],
+                [0.0, 0.0],
+            ]
+            .iter()
+            .map(|c| {
+                p.furn
+                    .top_at([x + c[0] * (hx - 0.02), y + c[1] * (hy - 0.02)])
+            })
+            .collect::<Option<Vec<f32>>>()
+            .and_then(|v| v.into_iter().reduce(f32::max)) else {
+                continue;
+            };
+            let pose = p.pose.compose(&Pose::new(u(rng, -0.4, 0.4), [x, y, z]));
+            let aabb = pose.transform_aabb(&ib);
+            items.push(Placed {
+                furn: item,
+                pose,
+                aabb,
+            });
+        }
+    }
+    layout.placed.extend(items);
 }
 
 /// Tessellation spacing of furniture object `o` at room spacing `spacing`.

@@ -77,6 +77,9 @@ impl SolidGrid {
 /// ceiling, then the furniture), and the solid parts that hide faces in contact.
 struct Surfaces {
     mb: MeshBuilder,
+    /// The part of every face (an index into `parts`).
+    face_part: Vec<u32>,
+    parts: Vec<PartInfo>,
     objects: Vec<SynthObject>,
     solids: Vec<Solid>,
     walls: [u32; 4],
@@ -121,6 +124,15 @@ fn surfaces(layout: &Layout, spacing: f32, mult: &[f32]) -> Surfaces {
         ],
         true,
     );
+    // The shell's sides are parts of their own instances.
+    let mut parts: Vec<PartInfo> = (0..objects.len() as u32)
+        .map(|instance| PartInfo {
+            instance,
+            index: 0,
+            material: 0,
+        })
+        .collect();
+    let mut face_part = mb.face_instance.clone();
     let mut solids = Vec::new();
     for (o, p) in layout.placed.iter().enumerate() {
         let instance = objects.len() as u32;
@@ -132,7 +144,7 @@ fn surfaces(layout: &Layout, spacing: f32, mult: &[f32]) -> Surfaces {
             bbox_max: [0.0; 3],
         });
         let s = object_spacing(&p.furn, spacing, mult[o]);
-        for part in &p.furn.parts {
+        for (index, part) in p.furn.parts.iter().enumerate() {
             let color = p
                 .furn
                 .palette
@@ -140,6 +152,12 @@ fn surfaces(layout: &Layout, spacing: f32, mult: &[f32]) -> Surfaces {
                 .copied()
                 .unwrap_or([128.0; 3]);
             mb.add_part(&part.shape, s, &p.pose, tag(instance, color));
+            face_part.resize(mb.faces.len(), parts.len() as u32);
+            parts.push(PartInfo {
+                instance,
+                index: index as u32,
+                material: part.color as u32,
+            });
             if !matches!(part.shape, Shape::Sheet { .. }) {
                 solids.push(Solid {
                     shape: part.shape,
@@ -151,6 +169,8 @@ fn surfaces(layout: &Layout, spacing: f32, mult: &[f32]) -> Surfaces {
     }
     Surfaces {
         mb,
+        face_part,
+        parts,
         objects,
         solids,
         walls,
@@ -407,4 +427,56 @@ pub(super) fn tessellate(
         instance,
         objects,
     }
+}
+
+/// One part of a room's surfaces: a furniture part or a side of the shell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct PartInfo {
+    /// Instance index (into the room's objects).
+    pub instance: u32,
+    /// Index of the part in its object's part list (0 for the shell's sides).
+    pub index: u32,
+    /// Palette index of the part's colour in its object (its material).
+    pub material: u32,
+}
+
+/// A room's clean surfaces as a triangle soup for a virtual scanner: every face the contact
+/// occlusion keeps, its part, and its shaded colour.
+#[derive(Debug, Clone)]
+pub(super) struct World {
+    /// Triangles in metres.
+    pub tris: Vec<[[f32; 3]; 3]>,
+    /// Shaded linear colour per triangle (0..255).
+    pub colors: Vec<[f32; 3]>,
+    /// Part of every triangle (an index into `parts`).
+    pub part: Vec<u32>,
+    /// Every part.
+    pub parts: Vec<PartInfo>,
+    /// Every labelled object (bounding boxes unset).
+    pub objects: Vec<SynthObject>,
+}
+
+/// The layout's surfaces at `spacing`, without the faces hidden by contact.
+pub(super) fn world(layout: &Layout, spacing: f32) -> World {
+    let mult = vec![1.0f32; layout.furniture_count()];
+    let s = surfaces(layout, spacing, &mult);
+    let (alive, _) = occlude(&s, layout.size);
+    let mut out = World {
+        tris: Vec::new(),
+        colors: Vec::new(),
+        part: Vec::new(),
+        parts: s.parts.clone(),
+        objects: s.objects.clone(),
+    };
+    for (fi, f) in s.mb.faces.iter().enumerate() {
+        if !alive[fi] {
+            continue;
+        }
+        out.tris.push(f.map(|v| s.mb.vertices[v as usize]));
+        let c = f.map(|v| s.mb.colors[v as usize]);
+        out.colors
+            .push([0, 1, 2].map(|k| (c[0][k] + c[1][k] + c[2][k]) / 3.0));
+        out.part.push(s.face_part[fi]);
+    }
+    out
 }

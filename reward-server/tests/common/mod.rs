@@ -129,6 +129,7 @@ pub fn dataset(root: &Path) -> Dataset {
             provenance: "reward-server tests".into(),
             splits: Default::default(),
             without_features: Vec::new(),
+            synth_generator: None,
         },
     )
     .unwrap();

@@ -133,6 +133,7 @@ mod tests {
             provenance: String::new(),
             splits: BTreeMap::from([("train".to_string(), scenes)]),
             without_features: without.iter().map(|s| s.to_string()).collect(),
+            synth_generator: None,
         };
         // The feature check reads only the manifest.
         Dataset::create(dir, manifest).unwrap()

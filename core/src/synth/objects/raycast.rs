@@ -132,7 +132,8 @@ impl RayCaster {
         self.build(left + 1, mid, end, centroids);
     }
 
-    fn slab(n: &Node, o: [f32; 3], inv: [f32; 3], best: f32) -> bool {
+    /// The entry distance of the ray into `n`'s box, if it enters before `best`.
+    fn slab(n: &Node, o: [f32; 3], inv: [f32; 3], best: f32) -> Option<f32> {
         let mut t0 = 0.0f32;
         let mut t1 = best;
         for a in 0..3 {
@@ -141,7 +142,7 @@ impl RayCaster {
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
         }
-        t0 <= t1
+        (t0 <= t1).then_some(t0)
     }
 
     fn triangle(tri: &[[f32; 3]; 3], o: [f32; 3], d: [f32; 3]) -> Option<f32> {
@@ -174,10 +175,21 @@ impl RayCaster {
         }
         let inv = d.map(|v| 1.0 / v);
         let mut best: Option<Hit> = None;
-        let mut stack = vec![0usize];
-        while let Some(i) = stack.pop() {
+        // Median splits keep the tree at most ⌈log2(n / LEAF)⌉ deep, so 64 entries always hold
+        // the pending nodes (one per level plus the current one); no allocation per ray.
+        // Entries are (node, entry distance); the nearer child is visited first, so that the
+        // far one is usually culled by the hit found in the near one.
+        let mut stack = [(0usize, 0.0f32); 64];
+        let mut top = 0;
+        if let Some(t) = Self::slab(&self.nodes[0], o, inv, f32::INFINITY) {
+            stack[0] = (0, t);
+            top = 1;
+        }
+        while top > 0 {
+            top -= 1;
+            let (i, enter) = stack[top];
             let n = &self.nodes[i];
-            if !Self::slab(n, o, inv, best.map_or(f32::INFINITY, |h| h.t)) {
+            if best.is_some_and(|h| h.t < enter) {
                 continue;
             }
             if n.count > 0 {
@@ -192,8 +204,26 @@ impl RayCaster {
                     }
                 }
             } else {
-                stack.push(n.start as usize);
-                stack.push(n.start as usize + 1);
+                let limit = best.map_or(f32::INFINITY, |h| h.t);
+                let (l, r) = (n.start as usize, n.start as usize + 1);
+                let tl = Self::slab(&self.nodes[l], o, inv, limit);
+                let tr = Self::slab(&self.nodes[r], o, inv, limit);
+                let mut push = |node: usize, t: Option<f32>| {
+                    if let Some(t) = t {
+                        stack[top] = (node, t);
+                        top += 1;
+                    }
+                };
+                match (tl, tr) {
+                    (Some(a), Some(b)) if a <= b => {
+                        push(r, tr);
+                        push(l, tl);
+                    }
+                    _ => {
+                        push(l, tl);
+                        push(r, tr);
+                    }
+                }
             }
         }
         best
