@@ -144,6 +144,8 @@ fn writes_the_table_and_refuses_bad_input() {
         "1",
         "--val-scenes",
         "0",
+        "--fidelity",
+        "parts",
         "--min-points",
         "12000",
         "--max-points",

@@ -28,7 +28,14 @@ fn featureless_dataset(dir: &Path) -> std::path::PathBuf {
             "--seed",
             "5",
         ])
-        .args(["--min-points", "12000", "--max-points", "16000"])
+        .args([
+            "--fidelity",
+            "parts",
+            "--min-points",
+            "12000",
+            "--max-points",
+            "16000",
+        ])
         .args(["--feature-dim", "0"])
         .stderr(Stdio::null())
         .status()

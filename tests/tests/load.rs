@@ -27,6 +27,8 @@ fn load_test(seconds: &str) {
         .args([
             "--seed",
             "3",
+            "--fidelity",
+            "parts",
             "--min-points",
             "12000",
             "--max-points",

@@ -64,7 +64,14 @@ fn score_needs_the_token_of_the_server() {
             "--seed",
             "5",
         ])
-        .args(["--min-points", "10000", "--max-points", "12500"])
+        .args([
+            "--fidelity",
+            "parts",
+            "--min-points",
+            "10000",
+            "--max-points",
+            "12500",
+        ])
         .stderr(Stdio::null())
         .status()
         .unwrap();

@@ -98,18 +98,19 @@ pub struct ScenesArgs {
     /// Dimension of the simulated semantic features (0: none, as a scan without images).
     #[arg(long, default_value_t = 32)]
     pub feature_dim: usize,
-    /// Fewest vertices per room.
-    #[arg(long, default_value_t = 20_000)]
-    pub min_points: usize,
-    /// Most vertices per room.
-    #[arg(long, default_value_t = 150_000)]
-    pub max_points: usize,
+    /// Fewest vertices per room (--fidelity parts only, default 20000; a scan's follow from
+    /// its surfaces).
+    #[arg(long)]
+    pub min_points: Option<usize>,
+    /// Most vertices per room (--fidelity parts only, default 150000).
+    #[arg(long)]
+    pub max_points: Option<usize>,
     /// How rooms are made: `scan` sweeps a virtual RGB-D camera through each room and fuses
     /// one mesh (objects melt into floor, walls and each other; frames and simulated
     /// foundation-model feature maps under DIR/frames/, projected onto the superpoints as a
     /// real scan's would be); `parts` gives every part its own mesh and class-prototype
     /// superpoint features.
-    #[arg(long, default_value = "parts", value_parser = ["scan", "parts"])]
+    #[arg(long, default_value = "scan", value_parser = ["scan", "parts"])]
     pub fidelity: String,
     /// Frames the scan fuses per room (every second one is kept on disk; --fidelity scan).
     #[arg(long, default_value_t = ScanParams::default().frames)]
@@ -183,6 +184,12 @@ fn report(args: ReportArgs) -> anyhow::Result<()> {
 
 fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
     let scan = args.fidelity == "scan";
+    if scan && (args.min_points.is_some() || args.max_points.is_some()) {
+        anyhow::bail!(
+            "--min-points and --max-points size the parts generator's rooms; a scan's vertex \
+             count follows from the room it fuses (pass --fidelity parts to use them)"
+        );
+    }
     let params = SynthDatasetParams {
         scenes: args.scenes,
         seed: args.seed,
@@ -191,10 +198,11 @@ fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
             // A scan's vertex count follows from the room's surface, not from a budget.
             RoomParams::scanned()
         } else {
+            let d = RoomParams::default();
             RoomParams {
-                min_points: args.min_points,
-                max_points: args.max_points,
-                ..RoomParams::default()
+                min_points: args.min_points.unwrap_or(d.min_points),
+                max_points: args.max_points.unwrap_or(d.max_points),
+                ..d
             }
         },
         fidelity: if scan {

@@ -65,7 +65,14 @@ pub fn tiny_dataset(dir: &Path, scenes: usize, seed: u64) -> PathBuf {
     let status = Command::new(bin("foundobj"))
         .args(["synth", "scenes", "--out", s(&out)])
         .args(["--scenes", &scenes.to_string(), "--seed", &seed.to_string()])
-        .args(["--min-points", "12000", "--max-points", "16000"])
+        .args([
+            "--fidelity",
+            "parts",
+            "--min-points",
+            "12000",
+            "--max-points",
+            "16000",
+        ])
         .stderr(Stdio::null())
         .status()
         .unwrap();
