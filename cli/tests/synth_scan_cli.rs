@@ -92,18 +92,23 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
 
     // The projection is resumable: a second run skips every scene.
     let frames = data.join("frames");
-    let rerun = ok(&[
-        "features",
-        "project",
-        "--dataset",
-        path(&data),
-        "--frames",
-        path(&frames),
-        "--extractor",
-        "precomputed",
-        "--device",
-        "cpu",
-    ]);
+    let project = || {
+        foundobj(&[
+            "features",
+            "project",
+            "--dataset",
+            path(&data),
+            "--frames",
+            path(&frames),
+            "--extractor",
+            "precomputed",
+            "--device",
+            "cpu",
+        ])
+    };
+    let out = project();
+    assert!(out.status.success());
+    let rerun = String::from_utf8(out.stdout).unwrap();
     assert!(
         rerun.contains("0 scene(s) projected, 3 already done"),
         "{rerun}"
@@ -113,16 +118,7 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
     let manifest = data.join("dataset.toml");
     let text = std::fs::read_to_string(&manifest).unwrap();
     std::fs::write(&manifest, text.replace("\"scan-1\"", "\"scan-0\"")).unwrap();
-    let out = foundobj(&[
-        "features",
-        "project",
-        "--dataset",
-        path(&data),
-        "--frames",
-        path(&frames),
-        "--extractor",
-        "precomputed",
-    ]);
+    let out = project();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(

@@ -403,18 +403,7 @@ pub(super) fn tessellate(
     let colors = add_noise(&mut vertices, &faces, &colors_f, params, rng);
 
     let mut objects = surfaces.objects;
-    let mut boxes = vec![Aabb::empty(); objects.len()];
-    for (p, &i) in vertices.iter().zip(&instance) {
-        boxes[i as usize].grow(*p);
-    }
-    for (o, b) in objects.iter_mut().zip(&boxes) {
-        o.bbox_min = b.min;
-        o.bbox_max = b.max;
-    }
-    let nyu40 = instance
-        .iter()
-        .map(|&i| objects[i as usize].nyu40)
-        .collect();
+    let nyu40 = label(&mut objects, &vertices, &instance);
     SynthRoom {
         mesh: Mesh {
             vertices,
@@ -479,4 +468,25 @@ pub(super) fn world(layout: &Layout, spacing: f32) -> World {
         out.part.push(s.face_part[fi]);
     }
     out
+}
+
+/// Sets every object's bounding box from its labelled vertices and returns every vertex's
+/// NYU40 class.
+pub(super) fn label(
+    objects: &mut [SynthObject],
+    vertices: &[[f32; 3]],
+    instance: &[u32],
+) -> Vec<u32> {
+    let mut boxes = vec![Aabb::empty(); objects.len()];
+    for (p, &i) in vertices.iter().zip(instance) {
+        boxes[i as usize].grow(*p);
+    }
+    for (o, b) in objects.iter_mut().zip(&boxes) {
+        o.bbox_min = b.min;
+        o.bbox_max = b.max;
+    }
+    instance
+        .iter()
+        .map(|&i| objects[i as usize].nyu40)
+        .collect()
 }

@@ -23,9 +23,8 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 use super::features::mix;
-use super::geometry::Aabb;
 use super::objects::raycast::{RayCaster, cross, normalize, sub};
-use super::tessellate::world as world_tessellation;
+use super::tessellate::{label, world as world_tessellation};
 use super::{FeatureParams, RoomParams, SynthRoom};
 use crate::features::image_io::{write_color, write_depth};
 use crate::features::{ColorImage, DepthImage, Intrinsics, Pose};
@@ -500,24 +499,25 @@ pub fn scan_room(
             normalize(n)
         })
         .collect();
+    // A part's colour: the mean of its triangles' (`None` for a part with no triangle).
+    let mut sums = vec![([0.0f32; 3], 0usize); world.parts.len()];
+    for (&q, c) in world.part.iter().zip(&world.colors) {
+        let e = &mut sums[q as usize];
+        (0..3).for_each(|a| e.0[a] += c[a]);
+        e.1 += 1;
+    }
+    let part_color: Vec<Option<[f32; 3]>> = sums
+        .iter()
+        .map(|&(sum, n)| (n > 0).then(|| sum.map(|s| s / n as f32)))
+        .collect();
     let part_dropout: Vec<f64> = world
         .parts
         .iter()
-        .enumerate()
-        .map(|(pi, p)| {
+        .zip(&part_color)
+        .map(|(p, color)| {
             let nyu40 = world.objects[p.instance as usize].nyu40;
-            // A part's colour: the mean of its triangles'.
-            let (sum, n) = world
-                .part
-                .iter()
-                .zip(&world.colors)
-                .filter(|(q, _)| **q as usize == pi)
-                .fold(([0.0f32; 3], 0usize), |(s, n), (_, c)| {
-                    ([s[0] + c[0], s[1] + c[1], s[2] + c[2]], n + 1)
-                });
-            let mean = sum.map(|s| s / n.max(1) as f32);
             let mut p = 0.0;
-            if n > 0 && luminance(mean) < params.dark_luminance {
+            if color.is_some_and(|c| luminance(c) < params.dark_luminance) {
                 p += params.dark_dropout;
             }
             if SPECULAR.contains(&nyu40) {
@@ -546,16 +546,8 @@ pub fn scan_room(
         else {
             continue;
         };
-        let (sum, n) = world
-            .part
-            .iter()
-            .zip(&world.colors)
-            .filter(|(q, _)| **q as usize == pi)
-            .fold(([0.0f32; 3], 0usize), |(s, n), (_, c)| {
-                ([s[0] + c[0], s[1] + c[1], s[2] + c[2]], n + 1)
-            });
-        if n > 0 {
-            sides[side] = Some((pi as u32, *normal_in, sum.map(|s| s / n as f32)));
+        if let Some(color) = part_color[pi] {
+            sides[side] = Some((pi as u32, *normal_in, color));
         }
     }
     let furniture: Vec<usize> = (0..world.tris.len())
@@ -689,18 +681,7 @@ pub fn scan_room(
         })
         .collect();
     let mut objects = world.objects;
-    let mut boxes = vec![Aabb::empty(); objects.len()];
-    for (p, &i) in surface.vertices.iter().zip(&instance) {
-        boxes[i as usize].grow(*p);
-    }
-    for (o, b) in objects.iter_mut().zip(&boxes) {
-        o.bbox_min = b.min;
-        o.bbox_max = b.max;
-    }
-    let nyu40 = instance
-        .iter()
-        .map(|&i| objects[i as usize].nyu40)
-        .collect();
+    let nyu40 = label(&mut objects, &surface.vertices, &instance);
     let colors = surface
         .colors
         .iter()
