@@ -30,13 +30,17 @@ spec:
           env:
             - name: HOME
               value: /tmp
+            # The scanned rooms fuse one 2 cm TSDF per room (~0.4 GiB each): one room at a
+            # time keeps the job inside its limit on a node with many cores.
+            - name: RAYON_NUM_THREADS
+              value: "1"
           resources:
             requests:
               cpu: 500m
-              memory: 512Mi
+              memory: 1Gi
             limits:
               cpu: "1"
-              memory: 1Gi
+              memory: 2Gi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
