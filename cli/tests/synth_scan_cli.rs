@@ -85,6 +85,7 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
     assert!(unrelated < 0.15, "unrelated above 0.8: {unrelated}");
     assert!(report["ncut"]["ap50"].as_f64().unwrap() > 0.0);
     let text = ok(&["synth", "report", "--dataset", path(&data)]);
+    assert!(text.contains("NCut on "), "{text}");
     assert!(
         text.contains("superpoints straddling") && text.contains("NCut baseline"),
         "{text}"
@@ -113,6 +114,40 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
         rerun.contains("0 scene(s) projected, 3 already done"),
         "{rerun}"
     );
+
+    // Without images: frames but no maps, no features, and a report without NCut.
+    let plain = dir.path().join("plain");
+    ok(&[
+        "synth",
+        "scenes",
+        "--out",
+        path(&plain),
+        "--scenes",
+        "1",
+        "--feature-dim",
+        "0",
+        "--scan-frames",
+        "24",
+    ]);
+    assert_eq!(Dataset::open(&plain).unwrap().manifest().feature_dim, 0);
+    let scene_frames = plain.join("frames").join("scene0000_00");
+    assert!(scene_frames.join("depth").is_dir() && !scene_frames.join("features").exists());
+    let text = ok(&["synth", "report", "--dataset", path(&plain)]);
+    assert!(
+        text.contains("NCut baseline: needs semantic features"),
+        "{text}"
+    );
+    // The parts generator's size flags are refused for a scan rather than ignored.
+    let out = foundobj(&[
+        "synth",
+        "scenes",
+        "--out",
+        path(&dir.path().join("sized")),
+        "--min-points",
+        "20000",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--fidelity parts"));
 
     // A dataset from another generator version is refused, with the command to regenerate.
     let manifest = data.join("dataset.toml");

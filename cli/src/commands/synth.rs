@@ -164,14 +164,17 @@ fn report(args: ReportArgs) -> anyhow::Result<()> {
                 gt.len(),
                 scene.num_points()
             );
-            let ncut = ncut_predictions(&scene, &NcutConfig::default())?;
+            let ncut = match scene.sp_feature {
+                Some(_) => Some(ncut_predictions(&scene, &NcutConfig::default())?),
+                None => None,
+            };
             let floor = superpoint_masks(&scene, 100);
             Ok((scene, gt, ncut, floor))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let refs: Vec<_> = loaded
         .iter()
-        .map(|(s, g, n, f)| (s, g.as_slice(), n, f))
+        .map(|(s, g, n, f)| (s, g.as_slice(), n.as_ref(), f))
         .collect();
     let report = realism_report(&refs)?;
     if args.json {

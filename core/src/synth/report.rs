@@ -124,12 +124,12 @@ pub struct RealismReport {
     pub straddling_superpoints: f64,
     /// Cosines of adjacent superpoint pairs, by kind (empty without features).
     pub cosine: Vec<KindCosines>,
-    /// The NCut baseline, class-agnostic.
-    pub ncut: EvalResult,
+    /// The NCut baseline, class-agnostic (`None` without semantic features: NCut needs them).
+    pub ncut: Option<EvalResult>,
     /// The superpoint floor, class-agnostic.
     pub superpoints: EvalResult,
-    /// How NCut's misses split.
-    pub ncut_misses: Misses,
+    /// How NCut's misses split (`None` without semantic features).
+    pub ncut_misses: Option<Misses>,
 }
 
 /// Majority instance (GT value) of every superpoint and whether it straddles two instances.
@@ -211,11 +211,13 @@ fn classify_misses(gt: &[u32], pred: &ScenePred, misses: &mut Misses) {
     }
 }
 
-/// The report over `scenes`, each with its GT values and its NCut and superpoint-floor
-/// predictions (made by the caller, so that the report uses the baselines as shipped).
-pub fn realism_report(
-    scenes: &[(&Scene, &[u32], &ScenePred, &ScenePred)],
-) -> Result<RealismReport> {
+/// One scene of a [`realism_report`]: the scene, its GT values, its NCut predictions (`None`
+/// for a scene without semantic features) and its superpoint-floor predictions, made by the
+/// caller so that the report uses the baselines as shipped.
+pub type ReportScene<'a> = (&'a Scene, &'a [u32], Option<&'a ScenePred>, &'a ScenePred);
+
+/// The report over `scenes`. NCut is reported only when every scene has its predictions.
+pub fn realism_report(scenes: &[ReportScene<'_>]) -> Result<RealismReport> {
     let mut straddling = (0usize, 0usize);
     let mut cos: HashMap<PairKind, Vec<f32>> = HashMap::new();
     let mut misses = Misses::default();
@@ -238,10 +240,13 @@ pub fn realism_report(
                 }
             }
         }
-        classify_misses(gt, ncut, &mut misses);
+        if let Some(ncut) = ncut {
+            classify_misses(gt, ncut, &mut misses);
+        }
     }
     let n = scenes.len().max(1) as f64;
-    let ncut_in: Vec<(&[u32], &ScenePred)> = scenes.iter().map(|s| (s.1, s.2)).collect();
+    let ncut_in: Option<Vec<(&[u32], &ScenePred)>> =
+        scenes.iter().map(|s| s.2.map(|p| (s.1, p))).collect();
     let sp_in: Vec<(&[u32], &ScenePred)> = scenes.iter().map(|s| (s.1, s.3)).collect();
     Ok(RealismReport {
         scenes: scenes.len(),
@@ -261,9 +266,12 @@ pub fn realism_report(
                 })
             })
             .collect(),
-        ncut: evaluate(&ncut_in, EvalMode::ClassAgnostic)?,
+        ncut: match &ncut_in {
+            Some(v) => Some(evaluate(v, EvalMode::ClassAgnostic)?),
+            None => None,
+        },
         superpoints: evaluate(&sp_in, EvalMode::ClassAgnostic)?,
-        ncut_misses: misses,
+        ncut_misses: ncut_in.is_some().then_some(misses),
     })
 }
 
@@ -302,13 +310,16 @@ impl std::fmt::Display for RealismReport {
             }
         }
         let pct = |x: f64| 100.0 * x;
-        writeln!(
-            f,
-            "NCut baseline: AP {:.1}  AP50 {:.1}  AP25 {:.1}",
-            pct(self.ncut.ap),
-            pct(self.ncut.ap50),
-            pct(self.ncut.ap25)
-        )?;
+        match &self.ncut {
+            Some(ncut) => writeln!(
+                f,
+                "NCut baseline: AP {:.1}  AP50 {:.1}  AP25 {:.1}",
+                pct(ncut.ap),
+                pct(ncut.ap50),
+                pct(ncut.ap25)
+            )?,
+            None => writeln!(f, "NCut baseline: needs semantic features (none here)")?,
+        }
         writeln!(
             f,
             "superpoint floor: AP {:.1}  AP50 {:.1}  AP25 {:.1}",
@@ -316,11 +327,13 @@ impl std::fmt::Display for RealismReport {
             pct(self.superpoints.ap50),
             pct(self.superpoints.ap25)
         )?;
-        let m = &self.ncut_misses;
-        write!(
-            f,
-            "NCut on {} GT instances: {} found, {} merged with touching surfaces, {} split, {} other",
-            m.instances, m.found, m.merged, m.split, m.other
-        )
+        match &self.ncut_misses {
+            Some(m) => write!(
+                f,
+                "NCut on {} GT instances: {} found, {} merged with touching surfaces, {} split, {} other",
+                m.instances, m.found, m.merged, m.split, m.other
+            ),
+            None => Ok(()),
+        }
     }
 }
