@@ -286,6 +286,23 @@ impl Dataset {
         path.is_file().then_some(path)
     }
 
+    /// The GT values of `scene` from `gt/<scene>.txt` (for evaluation only), `None` when the
+    /// dataset has none for it. Errors when the file does not hold one value per point of a
+    /// scene of `points` points.
+    pub fn read_gt(&self, scene: &str, points: usize) -> Result<Option<Vec<u32>>> {
+        let Some(path) = self.gt_path(scene) else {
+            return Ok(None);
+        };
+        let values = crate::gt::read_gt(&path)?;
+        if values.len() != points {
+            return Err(Error::format(
+                &path,
+                format!("{} values for a scene of {points} points", values.len()),
+            ));
+        }
+        Ok(Some(values))
+    }
+
     /// Writes the ScanNet benchmark GT of `scene` (one value per vertex) to `gt/<scene>.txt`,
     /// creating `gt/` when needed. Only importers call this; nothing that trains reads it.
     pub fn write_gt(&self, scene: &str, values: &[u32]) -> Result<()> {

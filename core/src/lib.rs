@@ -28,6 +28,7 @@ pub mod scene_file;
 pub mod superpoint_stats;
 pub mod superpoints;
 pub mod synth;
+mod union_find;
 
 pub use csr::Csr;
 pub use error::{Error, Result};

@@ -7,7 +7,6 @@ use clap::Subcommand;
 use foundobj_core::Mesh;
 use foundobj_core::baseline::{ncut_predictions, superpoint_masks};
 use foundobj_core::dataset::Dataset;
-use foundobj_core::gt::read_gt;
 use foundobj_core::import::synthetic::{
     Fidelity, SynthDatasetParams, frames_dir, write_synthetic_dataset,
 };
@@ -153,17 +152,9 @@ fn report(args: ReportArgs) -> anyhow::Result<()> {
         .par_iter()
         .map(|name| -> anyhow::Result<_> {
             let scene = dataset.load_scene(name)?;
-            let path = dataset
-                .gt_path(name)
+            let gt = dataset
+                .read_gt(name, scene.num_points())?
                 .with_context(|| format!("scene {name} has no ground truth in gt/"))?;
-            let gt = read_gt(&path)?;
-            anyhow::ensure!(
-                gt.len() == scene.num_points(),
-                "{}: {} values for {} points",
-                path.display(),
-                gt.len(),
-                scene.num_points()
-            );
             let ncut = match scene.sp_feature {
                 Some(_) => Some(ncut_predictions(&scene, &NcutConfig::default())?),
                 None => None,

@@ -6,6 +6,7 @@
 
 use super::grid::{BlockSums, NbCache};
 use super::*;
+use crate::union_find::Forest;
 
 /// Core positions per cell (CSR) and their tight boxes.
 struct Cores {
@@ -73,7 +74,7 @@ impl Grid {
     fn join_cores(&self, cache: &mut NbCache, cores: &Cores) -> Forest {
         let (n, num_cells, eps2) = (self.xs.len(), self.num_cells(), self.eps2);
         let pt = |pos: u32| self.point(pos as usize);
-        let mut forest = Forest((0..n as u32).collect());
+        let mut forest = Forest::new(n);
         let mut single = vec![true; num_cells];
         for c in 0..num_cells {
             let cs = &cores.pos[cores.of(c)];

@@ -191,30 +191,6 @@ impl CellIndex {
     }
 }
 
-/// Union-find over sorted positions.
-struct Forest(Vec<u32>);
-
-impl Forest {
-    #[inline]
-    fn find(&mut self, mut x: u32) -> u32 {
-        while self.0[x as usize] != x {
-            let parent = self.0[x as usize];
-            self.0[x as usize] = self.0[parent as usize];
-            x = parent;
-        }
-        x
-    }
-
-    #[inline]
-    fn union(&mut self, a: u32, b: u32) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-            self.0[hi as usize] = lo;
-        }
-    }
-}
-
 fn check_arguments(eps: f64, min_samples: usize) -> Result<()> {
     if !eps.is_finite() || eps <= 0.0 {
         return Err(Error::invalid(format!(

@@ -331,6 +331,8 @@ struct Pixel {
     part: u32,
     /// The surface point seen.
     point: [f32; 3],
+    /// The pixel's unit ray in world coordinates (what fusion integrates along).
+    dir: [f32; 3],
 }
 
 fn luminance(c: [f32; 3]) -> f32 {
@@ -423,6 +425,7 @@ fn render(scene: &Scene, pose: &Pose, params: &ScanParams, seed: u64, stride: u3
                                 color: [0; 3],
                                 part: u32::MAX,
                                 point: [0.0; 3],
+                                dir,
                             };
                         }
                     };
@@ -461,6 +464,7 @@ fn render(scene: &Scene, pose: &Pose, params: &ScanParams, seed: u64, stride: u3
                         color,
                         part,
                         point,
+                        dir,
                     }
                 })
                 .collect::<Vec<_>>()
@@ -605,17 +609,7 @@ pub fn scan_room(
                 if px.depth <= 0.0 {
                     continue;
                 }
-                let cam = normalize([
-                    ((u as f64 - k.cx) / k.fx) as f32,
-                    ((v as f64 - k.cy) / k.fy) as f32,
-                    1.0,
-                ]);
-                let dir = normalize([0, 1, 2].map(|r| {
-                    (m[(r, 0)] as f32) * cam[0]
-                        + (m[(r, 1)] as f32) * cam[1]
-                        + (m[(r, 2)] as f32) * cam[2]
-                }));
-                tsdf.integrate_ray(eye, dir, forward, px.depth, px.color.map(f32::from));
+                tsdf.integrate_ray(eye, px.dir, forward, px.depth, px.color.map(f32::from));
             }
         }
         if !keep {

@@ -5,6 +5,8 @@
 use fast_surface_nets::ndshape::{RuntimeShape, Shape};
 use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
 
+use crate::union_find::Forest;
+
 /// A dense TSDF over an axis-aligned box.
 pub(super) struct Tsdf {
     origin: [f32; 3],
@@ -171,23 +173,12 @@ impl Tsdf {
 /// fragments a real reconstruction's clean-up removes) and drops unused vertices.
 pub(super) fn drop_small_components(s: Surface, min_vertices: usize) -> Surface {
     let n = s.vertices.len();
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(parent: &mut [u32], mut x: u32) -> u32 {
-        while parent[x as usize] != x {
-            parent[x as usize] = parent[parent[x as usize] as usize];
-            x = parent[x as usize];
-        }
-        x
-    }
+    let mut forest = Forest::new(n);
     for f in &s.faces {
-        for k in 1..3 {
-            let (a, b) = (find(&mut parent, f[0]), find(&mut parent, f[k]));
-            if a != b {
-                parent[a.max(b) as usize] = a.min(b);
-            }
-        }
+        forest.union(f[0], f[1]);
+        forest.union(f[0], f[2]);
     }
-    let roots: Vec<u32> = (0..n as u32).map(|v| find(&mut parent, v)).collect();
+    let roots: Vec<u32> = (0..n as u32).map(|v| forest.find(v)).collect();
     let mut size = vec![0usize; n];
     for &r in &roots {
         size[r as usize] += 1;

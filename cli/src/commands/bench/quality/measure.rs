@@ -7,7 +7,6 @@ use anyhow::Context;
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
 use foundobj_core::eval::{EvalMode, PrPoint, ScenePred, evaluate, precision_recall};
-use foundobj_core::gt::read_gt;
 use serde::Serialize;
 
 /// The IoU threshold of the PR curves (the one behind AP50).
@@ -22,22 +21,15 @@ impl GroundTruth {
     pub fn read(dataset: &Dataset, scenes: &[Scene]) -> anyhow::Result<Self> {
         let mut gt = BTreeMap::new();
         for scene in scenes {
-            let path = dataset.gt_path(&scene.name).with_context(|| {
-                format!(
-                    "scene {} has no ground truth in {}/gt/: bench quality evaluates against it",
-                    scene.name,
-                    dataset.root().display()
-                )
-            })?;
-            let values = read_gt(&path)?;
-            if values.len() != scene.num_points() {
-                anyhow::bail!(
-                    "{}: {} values for a scene of {} points",
-                    path.display(),
-                    values.len(),
-                    scene.num_points()
-                );
-            }
+            let values = dataset
+                .read_gt(&scene.name, scene.num_points())?
+                .with_context(|| {
+                    format!(
+                        "scene {} has no ground truth in {}/gt/: bench quality evaluates against it",
+                        scene.name,
+                        dataset.root().display()
+                    )
+                })?;
             gt.insert(scene.name.clone(), values);
         }
         Ok(GroundTruth(gt))
