@@ -7,7 +7,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{QUICK_CONFIG, json, run as foundobj, s, tiny_dataset};
+use common::{QUICK_CONFIG, json, run as foundobj, s, synth_tiny, tiny_dataset};
 
 /// `foundobj bench quality --dataset DATASET --out OUT EXTRA…`, whatever its exit status.
 fn quality(dataset: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
@@ -135,27 +135,7 @@ fn writes_the_table_and_refuses_bad_input() {
 
     // A dataset without a val split.
     let no_val = tmp.path().join("noval");
-    let synth = foundobj(&[
-        "synth",
-        "scenes",
-        "--out",
-        s(&no_val),
-        "--scenes",
-        "1",
-        "--val-scenes",
-        "0",
-        "--fidelity",
-        "parts",
-        "--min-points",
-        "12000",
-        "--max-points",
-        "16000",
-    ]);
-    assert!(
-        synth.status.success(),
-        "{}",
-        String::from_utf8_lossy(&synth.stderr)
-    );
+    synth_tiny(&no_val, &["--scenes", "1", "--val-scenes", "0"]);
     let refused = quality(&no_val, &tmp.path().join("r2"), &["--rows", "superpoints"]);
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);

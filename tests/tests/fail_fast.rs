@@ -17,30 +17,10 @@ use common::{json, s, tiny_dataset, train};
 /// `foundobj synth scenes` without semantic features (a scan without images).
 fn featureless_dataset(dir: &Path) -> std::path::PathBuf {
     let out = dir.join("scans");
-    let status = Command::new(common::bin("foundobj"))
-        .args([
-            "synth",
-            "scenes",
-            "--out",
-            s(&out),
-            "--scenes",
-            "2",
-            "--seed",
-            "5",
-        ])
-        .args([
-            "--fidelity",
-            "parts",
-            "--min-points",
-            "12000",
-            "--max-points",
-            "16000",
-        ])
-        .args(["--feature-dim", "0"])
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success());
+    common::synth_tiny(
+        &out,
+        &["--scenes", "2", "--seed", "5", "--feature-dim", "0"],
+    );
     out
 }
 

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use serde_json::Value;
 
@@ -15,29 +15,7 @@ fn foundobj() -> Command {
 fn load_test(seconds: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tmp.path().join("ds");
-    let synth = foundobj()
-        .args([
-            "synth",
-            "scenes",
-            "--out",
-            ds.to_str().unwrap(),
-            "--scenes",
-            "1",
-        ])
-        .args([
-            "--seed",
-            "3",
-            "--fidelity",
-            "parts",
-            "--min-points",
-            "12000",
-            "--max-points",
-            "16000",
-        ])
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(synth.success());
+    common::synth_tiny(&ds, &["--scenes", "1", "--seed", "3"]);
     let out = foundobj()
         .args(["bench", "load", "--dataset", ds.to_str().unwrap()])
         .args(["--duration-s", seconds, "--json"])

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 
 use serde_json::Value;
 
@@ -59,12 +59,12 @@ pub fn foundobj(args: &[&str]) -> Output {
     out
 }
 
-/// `foundobj synth scenes` of `scenes` small rooms (12–16 k points) with `seed` at `dir/ds`.
-pub fn tiny_dataset(dir: &Path, scenes: usize, seed: u64) -> PathBuf {
-    let out = dir.join("ds");
-    let status = Command::new(bin("foundobj"))
-        .args(["synth", "scenes", "--out", s(&out)])
-        .args(["--scenes", &scenes.to_string(), "--seed", &seed.to_string()])
+/// `foundobj synth scenes --out OUT ARGS…` with the parts generator's small rooms (12–16 k
+/// points), which the plumbing suites use; panics with the command's stderr on failure.
+pub fn synth_tiny(out: &Path, args: &[&str]) {
+    let output = Command::new(bin("foundobj"))
+        .args(["synth", "scenes", "--out", s(out)])
+        .args(args)
         .args([
             "--fidelity",
             "parts",
@@ -73,10 +73,22 @@ pub fn tiny_dataset(dir: &Path, scenes: usize, seed: u64) -> PathBuf {
             "--max-points",
             "16000",
         ])
-        .stderr(Stdio::null())
-        .status()
+        .output()
         .unwrap();
-    assert!(status.success(), "foundobj synth scenes failed");
+    assert!(
+        output.status.success(),
+        "foundobj synth scenes failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// `foundobj synth scenes` of `scenes` small rooms (12–16 k points) with `seed` at `dir/ds`.
+pub fn tiny_dataset(dir: &Path, scenes: usize, seed: u64) -> PathBuf {
+    let out = dir.join("ds");
+    synth_tiny(
+        &out,
+        &["--scenes", &scenes.to_string(), "--seed", &seed.to_string()],
+    );
     out
 }
 
