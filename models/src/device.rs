@@ -1,27 +1,15 @@
 //! Choosing where the networks run.
 
-use std::str::FromStr;
-
 use tch::Device;
 
-/// Where to run: `cpu`, `cuda` / `cuda:N`, or `auto` (the first GPU when CUDA is usable).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum DeviceSpec {
-    /// The CPU.
-    Cpu,
-    /// CUDA device N.
-    Cuda(usize),
-    /// CUDA device 0 when CUDA is available, else the CPU.
-    #[default]
-    Auto,
-}
+pub use foundobj_core::device::{DeviceSpec, UnknownDevice};
 
 /// A device spec that cannot be parsed or used.
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
     /// The text is not `cpu`, `cuda`, `cuda:N` or `auto`.
-    #[error("unknown device {0:?}: expected cpu, cuda, cuda:N or auto")]
-    Unknown(String),
+    #[error(transparent)]
+    Unknown(#[from] UnknownDevice),
     /// CUDA was asked for but libtorch sees no such GPU.
     #[error(
         "device cuda:{index} requested but {available} CUDA device(s) are usable \
@@ -35,26 +23,14 @@ pub enum DeviceError {
     },
 }
 
-impl FromStr for DeviceSpec {
-    type Err = DeviceError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "cpu" => Ok(DeviceSpec::Cpu),
-            "auto" => Ok(DeviceSpec::Auto),
-            "cuda" | "gpu" => Ok(DeviceSpec::Cuda(0)),
-            other => other
-                .strip_prefix("cuda:")
-                .and_then(|n| n.parse().ok())
-                .map(DeviceSpec::Cuda)
-                .ok_or_else(|| DeviceError::Unknown(s.to_string())),
-        }
-    }
+/// Resolving a [`DeviceSpec`] on this machine.
+pub trait ResolveDevice {
+    /// Resolves the spec against what libtorch can use on this machine.
+    fn resolve(self) -> Result<Device, DeviceError>;
 }
 
-impl DeviceSpec {
-    /// Resolves the spec against what libtorch can use on this machine.
-    pub fn resolve(self) -> Result<Device, DeviceError> {
+impl ResolveDevice for DeviceSpec {
+    fn resolve(self) -> Result<Device, DeviceError> {
         let available = if tch::Cuda::is_available() {
             tch::Cuda::device_count() as usize
         } else {
@@ -73,16 +49,6 @@ impl DeviceSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn parses_every_form() {
-        assert_eq!("cpu".parse::<DeviceSpec>().unwrap(), DeviceSpec::Cpu);
-        assert_eq!("CUDA:2".parse::<DeviceSpec>().unwrap(), DeviceSpec::Cuda(2));
-        assert_eq!("cuda".parse::<DeviceSpec>().unwrap(), DeviceSpec::Cuda(0));
-        assert_eq!("auto".parse::<DeviceSpec>().unwrap(), DeviceSpec::Auto);
-        assert!("tpu".parse::<DeviceSpec>().is_err());
-        assert!("cuda:x".parse::<DeviceSpec>().is_err());
-    }
 
     #[test]
     fn resolves_on_this_machine_and_runs_libtorch() {

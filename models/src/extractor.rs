@@ -20,10 +20,7 @@ use std::path::{Path, PathBuf};
 use foundobj_core::features::{ColorImage, FrameFiles};
 use tch::{CModule, Device, Kind, Tensor};
 
-/// ImageNet's channel means (what DINOv2 was trained with).
-pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-/// ImageNet's channel standard deviations.
-pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
+pub use foundobj_core::features::{IMAGENET_MEAN, IMAGENET_STD};
 
 /// Errors of the extractors and the projection built on them.
 #[derive(Debug, thiserror::Error)]

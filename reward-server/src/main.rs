@@ -208,6 +208,7 @@ async fn main() -> anyhow::Result<()> {
     let core = match &center_field {
         Some(path) => {
             // Checked here: libtorch panics on a CUDA device it does not have.
+            use foundobj_models::device::ResolveDevice;
             let device = args
                 .cuda
                 .map_or(foundobj_models::device::DeviceSpec::Cpu, |i| {

@@ -2,8 +2,8 @@
 //! serde fields.
 
 use foundobj_core::cutcost::CutCostConfig;
+use foundobj_core::field_verdict::VerifyParams;
 use foundobj_core::superpoint_stats::PossibleFilter;
-use foundobj_models::center_field::VerifyParams;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};

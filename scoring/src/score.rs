@@ -26,7 +26,7 @@ use std::sync::{Arc, Mutex, RwLock};
 
 use foundobj_core::Scene;
 use foundobj_core::cutcost::{BankSnapshot, CostBank, CutCostVariant, StoreBank};
-use foundobj_models::center_field::CenterField;
+use foundobj_core::field_verdict::GeometricVerifier;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ScoringConfig;
@@ -135,7 +135,7 @@ type GeometricKey = (u64, Vec<u32>);
 pub struct ScoringCore {
     config: ScoringConfig,
     /// The centre field (libtorch tensors are `Send` but not `Sync`: one forward at a time).
-    center_field: Option<Mutex<CenterField>>,
+    center_field: Option<Mutex<Box<dyn GeometricVerifier>>>,
     scenes: RwLock<HashMap<String, Arc<LoadedScene>>>,
     /// Bank snapshots of scenes not loaded yet; applied when the scene loads.
     pending_banks: Mutex<BTreeMap<String, BankSnapshot>>,
@@ -156,11 +156,14 @@ impl std::fmt::Debug for ScoringCore {
 
 impl ScoringCore {
     /// A core with a centre field for the geometric path (any rule).
-    pub fn with_center_field(config: ScoringConfig, center_field: CenterField) -> Result<Self> {
+    pub fn with_center_field(
+        config: ScoringConfig,
+        center_field: impl GeometricVerifier + 'static,
+    ) -> Result<Self> {
         config.validate()?;
         Ok(ScoringCore {
             config,
-            center_field: Some(Mutex::new(center_field)),
+            center_field: Some(Mutex::new(Box::new(center_field))),
             scenes: RwLock::new(HashMap::new()),
             pending_banks: Mutex::new(BTreeMap::new()),
             geometric_cache: Mutex::new(HashMap::new()),
@@ -501,7 +504,7 @@ impl ScoringCore {
         let verified = cf
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .verify_batch_with(&sets, &self.config.verify);
+            .verify_sets(&sets, &self.config.verify);
         match verified {
             Ok(vs) => {
                 for (&i, v) in run.iter().zip(vs) {

@@ -19,6 +19,12 @@ pub mod record;
 pub mod render;
 
 pub use camera::{Intrinsics, Pose};
+
+/// ImageNet's channel means (what DINOv2 was trained with): the default normalisation of
+/// an extractor's input.
+pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+/// ImageNet's channel standard deviations.
+pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 pub use frames::{FrameFiles, FramesLayout, SceneFrames};
 pub use image_io::{ColorImage, DepthImage};
 pub use projection::{FrameView, Hit, ProjectionConfig};
