@@ -14,11 +14,12 @@ pub mod augment;
 pub mod error;
 pub mod prepared;
 pub mod rollout;
-pub mod trajectory;
 pub mod wire;
 
 pub use augment::Augmentation;
 pub use error::{AgentError, Result};
 pub use prepared::{PrepareConfig, PreparedScene};
 pub use rollout::{RolloutConfig, RolloutScene, rollout};
-pub use trajectory::{MergeStep, RolloutBatch, SeedStep, Trajectory};
+// The trajectories are plain data, in `foundobj-trajectory` (no libtorch).
+pub use foundobj_trajectory::trajectory;
+pub use foundobj_trajectory::{MergeStep, RolloutBatch, SeedStep, Trajectory};

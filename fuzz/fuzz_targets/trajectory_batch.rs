@@ -4,7 +4,7 @@
 //! to the same bytes (the decoding loses nothing).
 #![no_main]
 
-use foundobj_agent::wire::{RecordLimits, trajectory_from_record, trajectory_record};
+use foundobj_trajectory::record::{RecordLimits, trajectory_from_record, trajectory_record};
 use foundobj_proto::v1 as pb;
 use libfuzzer_sys::fuzz_target;
 use prost::Message;

@@ -3,17 +3,17 @@
 
 use foundobj_agent::augment::AugmentConfig;
 use foundobj_agent::{PrepareConfig, RolloutConfig};
-use foundobj_core::dataset::Dataset;
 use foundobj_core::ncut::NcutConfig;
 use foundobj_models::backbone::BackboneConfig;
-use foundobj_models::device::DeviceSpec;
+use foundobj_models::device::{DeviceError, DeviceSpec, ResolveDevice};
 use foundobj_models::policy::PolicyConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::auxiliary::AuxConfig;
 use crate::error::{Result, TrainingError};
 use crate::ppo::PpoConfig;
-use crate::pseudo::PseudoConfig;
+use foundobj_store::pseudo::PseudoConfig;
+pub use foundobj_store::training_scenes;
 
 /// Everything a training run is configured with; defaults are the reference's where it has
 /// one. Serialised as the run's `config.toml`.
@@ -103,6 +103,7 @@ impl TrainConfig {
         }
         self.device
             .parse::<DeviceSpec>()
+            .map_err(DeviceError::from)
             .and_then(DeviceSpec::resolve)
             .map_err(|e| TrainingError::Config(format!("device: {e}")))
     }
@@ -150,13 +151,4 @@ pub fn mix(a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
-}
-
-/// The scenes a run trains on: `split`, or every scene when it is empty.
-pub fn training_scenes(dataset: &Dataset, split: &str) -> Result<Vec<String>> {
-    Ok(if split.is_empty() {
-        dataset.scene_names()
-    } else {
-        dataset.split(split)?.to_vec()
-    })
 }

@@ -36,6 +36,10 @@ pub enum TrainingError {
     /// The in-process scoring core could not be built or restored.
     #[error("{0}")]
     Scorer(String),
+    /// The run folder's pseudo-label store (or its config outline) could not be read or
+    /// written.
+    #[error(transparent)]
+    Store(#[from] foundobj_store::StoreError),
     /// Scene data could not be loaded.
     #[error(transparent)]
     Core(#[from] foundobj_core::Error),

@@ -10,7 +10,6 @@
 pub mod auxiliary;
 pub mod checkpoint;
 pub mod config;
-pub mod dedup;
 pub mod diagnostics;
 pub mod error;
 pub mod gae;
@@ -20,17 +19,17 @@ pub mod memory;
 pub mod metrics;
 pub mod plots;
 pub mod ppo;
-pub mod predictions;
-pub mod pseudo;
 pub mod run_config;
-pub mod run_dir;
 pub mod scorer;
 pub mod trainer;
 pub mod update;
 
+// The run folder and the pseudo-label store live in `foundobj-store` (no libtorch, for
+// `foundobj export`); they are part of this crate's interface too.
 pub use config::TrainConfig;
 pub use error::{Result, TrainingError};
+pub use foundobj_store::RunDir;
+pub use foundobj_store::{dedup, predictions, pseudo, run_dir};
 pub use learner::Learner;
 pub use run_config::RunConfig;
-pub use run_dir::RunDir;
 pub use trainer::Trainer;

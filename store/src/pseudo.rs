@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::dedup::{MaskRef, remove_duplications};
-use crate::error::{Result, TrainingError};
+use crate::error::{Result, StoreError};
 
 /// Rules of the store; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -122,7 +122,7 @@ impl PseudoStore {
     /// Opens (creating the folder if needed) the store in `dir`, reading every scene file.
     pub fn open(dir: &Path, config: PseudoConfig) -> Result<Self> {
         let ncut_dir = dir.join("ncut");
-        std::fs::create_dir_all(&ncut_dir).map_err(|e| TrainingError::io(&ncut_dir, e))?;
+        std::fs::create_dir_all(&ncut_dir).map_err(|e| StoreError::io(&ncut_dir, e))?;
         Ok(PseudoStore {
             agent: read_dir(dir)?,
             ncut: read_dir(&ncut_dir)?,
@@ -197,7 +197,7 @@ impl PseudoStore {
         for scene in self.agent.keys() {
             if !masks.contains_key(scene) {
                 let path = scene_path(&self.dir, scene);
-                std::fs::remove_file(&path).map_err(|e| TrainingError::io(&path, e))?;
+                std::fs::remove_file(&path).map_err(|e| StoreError::io(&path, e))?;
             }
         }
         self.agent = masks;
@@ -229,7 +229,7 @@ impl PseudoStore {
                 .iter()
                 .find(|&&s| s as usize >= sp_voxels.len())
             {
-                return Err(TrainingError::Corrupt(format!(
+                return Err(StoreError::Corrupt(format!(
                     "scene {scene}: pseudo mask has superpoint {s}, beyond the {} superpoints",
                     sp_voxels.len()
                 )));
@@ -325,15 +325,15 @@ fn scene_path(dir: &Path, scene: &str) -> PathBuf {
 
 fn read_dir(dir: &Path) -> Result<BTreeMap<String, Vec<PseudoMask>>> {
     let mut out = BTreeMap::new();
-    let entries = std::fs::read_dir(dir).map_err(|e| TrainingError::io(dir, e))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| StoreError::io(dir, e))?;
     for entry in entries {
-        let path = entry.map_err(|e| TrainingError::io(dir, e))?.path();
+        let path = entry.map_err(|e| StoreError::io(dir, e))?.path();
         if path.extension().and_then(|e| e.to_str()) != Some("json") {
             continue;
         }
-        let text = std::fs::read_to_string(&path).map_err(|e| TrainingError::io(&path, e))?;
+        let text = std::fs::read_to_string(&path).map_err(|e| StoreError::io(&path, e))?;
         let file: SceneFile = serde_json::from_str(&text).map_err(|e| {
-            TrainingError::Corrupt(format!("{}: not a pseudo-label file: {e}", path.display()))
+            StoreError::Corrupt(format!("{}: not a pseudo-label file: {e}", path.display()))
         })?;
         out.insert(file.scene, file.masks);
     }
@@ -345,7 +345,7 @@ fn write_scene(dir: &Path, scene: &str, masks: &[PseudoMask]) -> Result<()> {
         scene: scene.to_string(),
         masks: masks.to_vec(),
     })
-    .map_err(|e| TrainingError::Encode(format!("cannot encode pseudo labels of {scene}: {e}")))?;
+    .map_err(|e| StoreError::Encode(format!("cannot encode pseudo labels of {scene}: {e}")))?;
     Ok(write_atomic_bytes(
         &scene_path(dir, scene),
         text.as_bytes(),
