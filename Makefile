@@ -20,7 +20,7 @@ build: setup
 ## The main job: a local multi-process training (reward server, learner, 2 actors over shared
 ## memory) on the built-in synthetic data (synthesised on first use), a few minutes on 2 cores.
 demo: setup
-	$(CARGO_ENV) cargo build --release -p foundobj -p reward-server -p learner -p actor
+	$(CARGO_ENV) cargo build --release -p foundobj -p foundobj-torch -p reward-server -p learner -p actor
 	rm -rf $(DEMO_RUN)
 	target/release/foundobj train --out $(DEMO_RUN) --iterations $(DEMO_ITERATIONS) --eval-every 10
 

@@ -38,7 +38,7 @@ RUN set -eu; \
     scripts/setup.sh
 COPY . .
 ARG CUDA=0
-ARG CUDA_FEATURES="foundobj/cuda reward-server/cuda learner/cuda actor/cuda"
+ARG CUDA_FEATURES="foundobj-torch/cuda reward-server/cuda learner/cuda actor/cuda"
 # Build, then stage the binaries and every libtorch library they load, at the same absolute
 # paths (one step, so that the cached target folder is read inside its mount).
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
@@ -50,7 +50,7 @@ RUN --mount=type=cache,target=/usr/local/cargo/registry \
     if [ "$CUDA" = 1 ]; then features="$CUDA_FEATURES"; fi; \
     cargo build --release --locked --bins --features "$features"; \
     mkdir -p /stage/usr/local/bin; \
-    for bin in foundobj reward-server learner actor; do \
+    for bin in foundobj foundobj-torch reward-server learner actor; do \
       install -m 0755 "target/release/$bin" /stage/usr/local/bin/; \
     done; \
     site="$(dirname "$LIBTORCH")"; \

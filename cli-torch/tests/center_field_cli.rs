@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn foundobj(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+    let out = Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
         .args(args)
         .env("RAYON_NUM_THREADS", "1")
         .output()
@@ -61,7 +61,7 @@ fn synth_train_verify_eval() {
         serde_json::from_str(&std::fs::read_to_string(data.join("objects.json")).unwrap()).unwrap();
     assert_eq!(manifest["scenes"], 3);
     // A second run into the same folder needs --force.
-    let again = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+    let again = Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
         .args(["synth", "objects", "--out", s(&data), "--samples", "1"])
         .output()
         .unwrap();
@@ -221,7 +221,7 @@ fn synth_train_verify_eval() {
             <= oracle["multi"]["pass_rate"].as_f64().unwrap(),
         "{strict} vs {oracle}"
     );
-    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
         .args([
             "center-field",
             "eval",
@@ -318,7 +318,7 @@ fn synth_train_verify_eval() {
         "{by}"
     );
     // A missing checkpoint is an error naming it.
-    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj"))
+    let bad = Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
         .args([
             "center-field",
             "verify",

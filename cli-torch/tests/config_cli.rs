@@ -4,7 +4,7 @@
 use std::process::{Command, Output};
 
 fn foundobj(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foundobj"))
+    Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
         .args(args)
         .env_remove("RUST_BACKTRACE")
         .output()

@@ -1,11 +1,10 @@
 //! The data commands of the `foundobj` binary end to end: synth → inspect → baselines → eval,
-//! superpoints and dbscan on the reference fixtures, and their errors; scanned rooms with
-//! their frames, projected features and realism report.
+//! superpoints and dbscan on the reference fixtures, and their errors. (Scanned rooms, whose
+//! features `foundobj-torch` projects, are tested with it: `cli-torch/tests/features_cli.rs`.)
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use foundobj_core::dataset::Dataset;
 
 fn fixtures() -> PathBuf {
     std::env::var_os("FOUNDOBJ_FIXTURES")
@@ -197,143 +196,6 @@ fn dbscan_reproduces_scikit_learn_and_rejects_bad_files() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("bad.txt:2") && err.contains("3 coordinates"),
-        "{err}"
-    );
-}
-
-/// `foundobj synth scenes --fidelity scan` end to end: rooms scanned and fused, frames and
-/// simulated feature maps on disk, the scenes' features projected from them, the realism
-/// report within its bands, and a dataset from another generator version refused.
-#[test]
-fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("scan");
-    ok(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&data),
-        "--scenes",
-        "3",
-        "--fidelity",
-        "scan",
-        "--scan-frames",
-        "48",
-    ]);
-    let dataset = Dataset::open(&data).unwrap();
-    assert_eq!(dataset.manifest().feature_dim, 32);
-    assert_eq!(
-        dataset.manifest().synth_generator.as_deref(),
-        Some("scan-1")
-    );
-    for name in dataset.scene_names() {
-        let scene = dataset.load_scene(&name).unwrap();
-        let f = scene.sp_feature.as_ref().expect("projected features");
-        assert_eq!((f.rows, f.dim), (scene.num_superpoints(), 32));
-        assert!(data.join("frames").join(&name).join("features").is_dir());
-        assert!(data.join("features").join(format!("{name}.json")).is_file());
-    }
-
-    let report: serde_json::Value = serde_json::from_str(&ok(&[
-        "synth",
-        "report",
-        "--dataset",
-        path(&data),
-        "--json",
-    ]))
-    .unwrap();
-    let straddling = report["straddling_superpoints"].as_f64().unwrap();
-    assert!(straddling >= 0.03, "straddling {straddling}");
-    let share = |kind: &str| {
-        report["cosine"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|k| k["kind"] == kind)
-            .map(|k| k["above_threshold"].as_f64().unwrap())
-    };
-    let same = share("same_instance").expect("adjacent pairs on one object");
-    assert!(
-        (0.6..=0.97).contains(&same),
-        "same instance above 0.8: {same}"
-    );
-    let unrelated = share("unrelated").expect("adjacent pairs of unrelated classes");
-    assert!(unrelated < 0.15, "unrelated above 0.8: {unrelated}");
-    assert!(report["ncut"]["ap50"].as_f64().unwrap() > 0.0);
-    let text = ok(&["synth", "report", "--dataset", path(&data)]);
-    assert!(text.contains("NCut on "), "{text}");
-    assert!(
-        text.contains("superpoints straddling") && text.contains("NCut baseline"),
-        "{text}"
-    );
-
-    // The projection is resumable: a second run skips every scene.
-    let frames = data.join("frames");
-    let project = || {
-        foundobj(&[
-            "features",
-            "project",
-            "--dataset",
-            path(&data),
-            "--frames",
-            path(&frames),
-            "--extractor",
-            "precomputed",
-            "--device",
-            "cpu",
-        ])
-    };
-    let out = project();
-    assert!(out.status.success());
-    let rerun = String::from_utf8(out.stdout).unwrap();
-    assert!(
-        rerun.contains("0 scene(s) projected, 3 already done"),
-        "{rerun}"
-    );
-
-    // Without images: frames but no maps, no features, and a report without NCut.
-    let plain = dir.path().join("plain");
-    ok(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&plain),
-        "--scenes",
-        "1",
-        "--feature-dim",
-        "0",
-        "--scan-frames",
-        "24",
-    ]);
-    assert_eq!(Dataset::open(&plain).unwrap().manifest().feature_dim, 0);
-    let scene_frames = plain.join("frames").join("scene0000_00");
-    assert!(scene_frames.join("depth").is_dir() && !scene_frames.join("features").exists());
-    let text = ok(&["synth", "report", "--dataset", path(&plain)]);
-    assert!(
-        text.contains("NCut baseline: needs semantic features"),
-        "{text}"
-    );
-    // The parts generator's size flags are refused for a scan rather than ignored.
-    let out = foundobj(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&dir.path().join("sized")),
-        "--min-points",
-        "20000",
-    ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--fidelity parts"));
-
-    // A dataset from another generator version is refused, with the command to regenerate.
-    let manifest = data.join("dataset.toml");
-    let text = std::fs::read_to_string(&manifest).unwrap();
-    std::fs::write(&manifest, text.replace("\"scan-1\"", "\"scan-0\"")).unwrap();
-    let out = project();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("scan-0") && err.contains("foundobj synth scenes --out"),
         "{err}"
     );
 }

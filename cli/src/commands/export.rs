@@ -9,12 +9,10 @@ use foundobj_core::dataset::Dataset;
 use foundobj_core::eval::ScenePred;
 use foundobj_core::export::{write_coloured_ply, write_prediction_files};
 use foundobj_core::mesh::Mesh;
-use foundobj_training::RunDir;
-use foundobj_training::config::training_scenes;
-use foundobj_training::predictions::{MaskSet, scene_predictions};
-use foundobj_training::pseudo::PseudoStore;
-
-use super::train::RunConfig;
+use foundobj_store::RunDir;
+use foundobj_store::predictions::{MaskSet, scene_predictions};
+use foundobj_store::pseudo::PseudoStore;
+use foundobj_store::training_scenes;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -38,7 +36,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let run = RunDir {
         root: args.run.clone(),
     };
-    let config = RunConfig::read(&run)?;
+    let config = run.outline()?;
     if !run.pseudo().is_dir() {
         bail!(
             "{}: the run has no pseudo-label store",
@@ -47,7 +45,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let dataset = Dataset::open(&config.dataset)
         .with_context(|| format!("opening dataset {}", config.dataset.display()))?;
-    let store = PseudoStore::open(&run.pseudo(), config.train.pseudo)?;
+    let store = PseudoStore::open(&run.pseudo(), config.pseudo)?;
     let set = if args.agent_only {
         MaskSet::Agent
     } else {
@@ -56,10 +54,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut total = 0;
-    let scenes = training_scenes(&dataset, &config.train.split)?;
+    let scenes = training_scenes(&dataset, &config.split)?;
     for name in &scenes {
         let scene = dataset.load_scene(name)?;
-        let pred = scene_predictions(&store, &scene, set, config.train.pseudo.ncut_score);
+        let pred = scene_predictions(&store, &scene, set, config.pseudo.ncut_score);
         write_prediction_files(&args.out, name, scene.num_points(), &pred)?;
         if args.ply {
             write_mask_ply(&args.out, &scene, &pred)?;

@@ -1,4 +1,5 @@
-//! One module per subcommand; each has `Args` (clap) and `run`.
+//! One module per subcommand: each has its arguments (clap), and those that need no
+//! libtorch their `run`; the tensor commands' `run` is in `foundobj-torch` (`src/torch/`).
 
 pub mod baseline;
 pub mod bench;

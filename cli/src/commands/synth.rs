@@ -239,11 +239,21 @@ fn scenes(args: ScenesArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     if scan && args.feature_dim > 0 {
         // The scenes' features come from the frames' maps through the projection, exactly
-        // as a real scan's would.
-        super::features::project(super::features::ProjectArgs::precomputed_at(
-            &args.out,
-            &frames_dir(&args.out),
-        ))
+        // as a real scan's would (`features project`, in the tensor binary).
+        let frames = frames_dir(&args.out);
+        let arg = std::ffi::OsStr::new;
+        crate::siblings::run_torch(&[
+            arg("features"),
+            arg("project"),
+            arg("--dataset"),
+            args.out.as_os_str(),
+            arg("--frames"),
+            frames.as_os_str(),
+            arg("--extractor"),
+            arg("precomputed"),
+            arg("--device"),
+            arg("cpu"),
+        ])
         .context("projecting the simulated feature maps")?;
     }
     eprintln!(

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-/// The workspace binary `name` (`foundobj`, `reward-server`, `learner`, `actor`) of the
+/// The workspace binary `name` (`foundobj`, `foundobj-torch`, `reward-server`, `learner`, `actor`) of the
 /// profile these tests were built with: `cargo test --workspace` builds every one of them
 /// first (each process crate has integration tests of its own, which makes cargo build its
 /// binary).

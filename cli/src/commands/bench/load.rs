@@ -21,7 +21,8 @@ use pb::reward_request::Call;
 use rand::{Rng, SeedableRng};
 use tonic::Code;
 
-use super::{draw_candidates, percentile, scene_or_first, sibling};
+use super::{draw_candidates, percentile, scene_or_first};
+use crate::siblings::sibling;
 
 /// Arguments of `bench load`.
 #[derive(clap::Args, Debug)]

@@ -49,20 +49,6 @@ pub fn scene_or_first(ds: &Dataset, scene: Option<&str>) -> anyhow::Result<Strin
     }
 }
 
-/// The binary `name` beside this executable (`reward-server`, `learner`, `actor`).
-pub fn sibling(name: &str) -> anyhow::Result<std::path::PathBuf> {
-    let exe = std::env::current_exe().context("locating the foundobj executable")?;
-    let path = exe.with_file_name(name);
-    if !path.is_file() {
-        anyhow::bail!(
-            "{} not found beside {} (build every binary: `make build`, or `cargo build --release --workspace --bins`)",
-            path.display(),
-            exe.display()
-        );
-    }
-    Ok(path)
-}
-
 /// Arguments of `bench reward`.
 #[derive(clap::Args, Debug)]
 pub struct RewardArgs {
@@ -138,7 +124,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Reward(args) => reward(args),
         Command::Rollout(args) => rollout::run(args),
         Command::Load(args) => load::run(args),
-        Command::Quality(args) => quality::run(args),
+        // It trains the agent: the tensor binary runs it.
+        Command::Quality(_) => Err(crate::siblings::exec_torch()),
     }
 }
 

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use foundobj_process::netns::Topology;
 
-use super::sibling;
+use crate::siblings::sibling;
 use serde::Serialize;
 
 /// Arguments.

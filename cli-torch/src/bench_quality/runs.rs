@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use super::Scenes;
 use super::rows::{RowKind, RowSpec, run_key};
-use crate::commands::train::RunConfig;
+use foundobj_training::RunConfig;
 use foundobj_training::scorer::in_process_scorer;
 
 /// The smallest superpoint (points) that is a mask of the superpoint floor (as `foundobj

@@ -22,7 +22,7 @@ mod report;
 mod rows;
 mod runs;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -31,91 +31,15 @@ use foundobj_core::dataset::Dataset;
 use foundobj_training::config::training_scenes;
 use foundobj_training::inference::{MaskScore, SegmentOptions};
 
-use crate::commands::train::{config_from_file, synthesise_builtin};
+use foundobj_cli::commands::bench::quality::{Heldout, QualityArgs};
+use foundobj_cli::commands::train::synthesise_builtin;
 
-/// Arguments of `bench quality`.
-#[derive(clap::Args, Debug)]
-#[command(after_help = "\
-Budget 1 trains the full method for 200 iterations and every ablation for 25: the whole table \
-on the built-in dataset took 32 min on a shared 2-core machine (an iteration takes 0.7-12 s \
-with the semantic reward and 1.5-24 s with the geometric one, depending on the load). The full \
-method is --config's [train] and [reward] (default: foundobj train's defaults, the \
-reference's `or` reward); ablations of a reward path that its rule does not run switch to the \
-rule that runs only that path, and say so. Ground truth is read only to evaluate.")]
-pub struct QualityArgs {
-    /// The dataset folder: its `train` split is trained on, `val` is held out (the built-in
-    /// synthetic dataset is synthesised here when the folder does not exist).
-    #[arg(long, value_name = "DIR")]
-    pub dataset: PathBuf,
-    /// The report folder to write.
-    #[arg(long, value_name = "REPORT_DIR")]
-    pub out: PathBuf,
-    /// Scales every row's training iterations (1: 200 for the full method, 25 per ablation;
-    /// at least 1 each).
-    #[arg(long, default_value = "1", value_parser = rows::parse_budget)]
-    pub budget: f64,
-    /// Seed of every run and of the held-out inference.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Only these rows (comma-separated; default every row): superpoints, ncut, full,
-    /// geometric-only, semantic-only, cut-cost-official, cut-cost-paper, bank-10, bank-20,
-    /// bank-40, eps-0.02, eps-0.05, eps-0.1.
-    #[arg(long, value_delimiter = ',')]
-    pub rows: Vec<String>,
-    /// A TOML file with the full method's `[train]` and `[reward]` settings (as `foundobj
-    /// train --config` reads; its dataset is ignored, and `train.split`, `seed` and
-    /// `iterations` are set here).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Centre-field checkpoint for the geometric rows (default: the shipped `small` one).
-    #[arg(long, value_name = "CKPT")]
-    pub center_field: Option<PathBuf>,
-    /// Held-out inference: `reward-ncut` (the row's own reward judges the regions, with
-    /// read-only banks so that every scene is judged at the default threshold; only accepted
-    /// regions are masks, scored by the reward's pseudo-label score; the scene's NCut masks
-    /// join them as the pseudo-label store combines the two), `reward` (the same without
-    /// NCut) or `greedy` (the policy alone, no reward: `foundobj segment`'s default).
-    #[arg(long, value_enum, default_value_t = Heldout::RewardNcut)]
-    pub heldout: Heldout,
-    /// Held-out inference: trajectories per anchor, the greedy one and K − 1 sampled ones
-    /// (as `foundobj segment --best-of`; default 4 with a reward, 1 for `greedy`).
-    #[arg(long, value_name = "K")]
-    pub best_of: Option<usize>,
-    /// Held-out inference: every region a trajectory passes through is a candidate mask (as
-    /// `foundobj segment --every-step`).
-    #[arg(long)]
-    pub every_step: bool,
-    /// Held-out scenes rendered to PNG.
-    #[arg(long, default_value_t = 3)]
-    pub render: usize,
-    /// Replace a report already in --out.
-    #[arg(long)]
-    pub force: bool,
-}
+use crate::train::config_from_file;
 
 /// The split trained on.
 pub const TRAIN_SPLIT: &str = "train";
 /// The split held out.
 pub const HELDOUT_SPLIT: &str = "val";
-
-/// How the held-out scenes are segmented.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Heldout {
-    /// The policy alone (no reward).
-    Greedy,
-    /// The row's reward, read-only banks.
-    Reward,
-    /// The row's reward, read-only banks, plus the scene's NCut masks.
-    RewardNcut,
-}
-
-impl Heldout {
-    /// Whether the row's reward judges the held-out regions.
-    pub fn rewarded(self) -> bool {
-        self != Heldout::Greedy
-    }
-}
 
 /// The scenes of the table.
 pub struct Scenes {

@@ -16,85 +16,10 @@ mod supervise;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use foundobj_cli::commands::train::{Args, DEFAULT_DATASET, synthesise_builtin};
 use foundobj_core::dataset::Dataset;
 pub use foundobj_training::run_config::RunConfig;
 use foundobj_training::run_config::{self, ConfigFile, Section};
-
-/// The dataset `foundobj train` uses, and synthesises when it is absent.
-pub const DEFAULT_DATASET: &str = "data/synthetic";
-
-pub use foundobj_process::Transport;
-
-/// Arguments.
-#[derive(clap::Args, Debug)]
-#[command(after_help = "\
-Without --dataset the built-in synthetic dataset (data/synthetic, synthesised on first use) is \
-used. Flags given on the command line override config.toml values; with --resume the run's own \
-config.toml is read and training continues from its last checkpoint, its pseudo-label store \
-and metrics.csv. Ctrl-C stops the run cleanly: the learner checkpoints the last finished \
-iteration and every process exits.")]
-pub struct Args {
-    /// Run learner, actor and reward scoring in this process.
-    #[arg(long)]
-    pub single_process: bool,
-    /// The dataset folder (default: data/synthetic, synthesised when absent).
-    #[arg(long)]
-    pub dataset: Option<PathBuf>,
-    /// The run folder to write (default: runs/train-<date>-<time>).
-    #[arg(long, value_name = "RUN")]
-    pub out: Option<PathBuf>,
-    /// Continue the run in --out from its last checkpoint.
-    #[arg(long)]
-    pub resume: bool,
-    /// A TOML file with `[train]` and `[reward]` settings (see a run's config.toml).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Actor processes.
-    #[arg(long, default_value_t = 2)]
-    pub actors: usize,
-    /// How the processes talk.
-    #[arg(long, value_enum, default_value_t = Transport::Shm)]
-    pub transport: Transport,
-    /// Training iterations (total, including resumed ones).
-    #[arg(long)]
-    pub iterations: Option<u64>,
-    /// Seed of every random draw.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Evaluate the pseudo masks against gt/ after iteration 1 and every N iterations
-    /// (0 = only at the end). Evaluation never feeds back into training.
-    #[arg(long, value_name = "N")]
-    pub eval_every: Option<u64>,
-    /// Stop after this many minutes of training (the final checkpoint, evaluation and plots
-    /// follow).
-    #[arg(long)]
-    pub max_minutes: Option<f64>,
-    /// libtorch threads per process (0 = its default).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// How many iterations the rollouts may run ahead of the updates.
-    #[arg(long)]
-    pub max_policy_lag: Option<u64>,
-    /// Reward rule: or (the reference's, the default), and, geometric-only, semantic-only.
-    /// The geometric rules run the centre field of --center-field. A dataset without semantic
-    /// features trains with geometric-only unless a rule is given.
-    #[arg(long)]
-    pub reward_rule: Option<String>,
-    /// Centre-field checkpoint for the geometric rules (default: the `small` checkpoint
-    /// shipped in assets/center_field/).
-    #[arg(long, value_name = "CKPT")]
-    pub center_field: Option<PathBuf>,
-    /// Seconds an actor may hold a task before it is issued again.
-    #[arg(long, default_value_t = 120.0)]
-    pub task_deadline_s: f64,
-    /// Restart budget of a supervised run: a process restarted more than N times within
-    /// --restart-window-min minutes stops the run with the last lines of its log.
-    #[arg(long, value_name = "N", default_value_t = 5)]
-    pub max_restarts: u32,
-    /// The window of --max-restarts, minutes.
-    #[arg(long, value_name = "M", default_value_t = 10.0)]
-    pub restart_window_min: f64,
-}
 
 /// The configuration of a run over `dataset` that `file` (a `--config` TOML file, its
 /// dataset ignored) describes, `foundobj train`'s defaults for what it leaves out.
@@ -222,18 +147,6 @@ pub fn agent_ap50_history(rows: &[foundobj_training::metrics::MetricsRow]) -> Op
     Some(format!(
         "agent-only AP50 by evaluation: {}",
         steps.join(" → ")
-    ))
-}
-
-/// Writes the built-in synthetic dataset (`foundobj synth scenes` with its defaults) at `at`:
-/// what `train` does when `data/synthetic` is absent.
-pub fn synthesise_builtin(at: &Path) -> anyhow::Result<()> {
-    eprintln!(
-        "no dataset at {}: synthesising the built-in one",
-        at.display()
-    );
-    super::synth::run(super::synth::Command::Scenes(
-        super::synth::ScenesArgs::default_at(at.to_path_buf()),
     ))
 }
 

@@ -13,7 +13,7 @@ use super::plots::{Line, pr_line, write_panels};
 use super::render::{gt_labels, mask_labels, write_top_down};
 use super::rows::RowKind;
 use super::runs::{CurvePoint, RowOutcome};
-use crate::commands::train::RunConfig;
+use foundobj_training::RunConfig;
 
 /// One evaluated row of `report.json`.
 #[derive(Debug, Serialize)]

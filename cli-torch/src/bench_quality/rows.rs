@@ -1,14 +1,12 @@
 //! The rows of the quality table: what each one runs, its configuration, and how `--budget`
 //! turns into training iterations.
 
-use std::str::FromStr;
-
 use anyhow::bail;
 use foundobj_core::cutcost::CutCostVariant;
 use foundobj_scoring::RewardRule;
 use serde::Serialize;
 
-use crate::commands::train::RunConfig;
+use foundobj_training::RunConfig;
 
 /// Training iterations of the full method at `--budget 1`.
 pub const FULL_ITERATIONS: f64 = 200.0;
@@ -61,15 +59,6 @@ pub const ROW_NAMES: [&str; 13] = [
 /// Iterations of a run of `base` iterations at budget 1, scaled by `budget` (at least 1).
 pub fn iterations(budget: f64, base: f64) -> u64 {
     (budget * base).round().max(1.0) as u64
-}
-
-/// `--budget`: a finite number above 0.
-pub fn parse_budget(s: &str) -> Result<f64, String> {
-    let v = f64::from_str(s).map_err(|e| format!("{s:?} is not a number: {e}"))?;
-    if !v.is_finite() || v <= 0.0 {
-        return Err(format!("{s} is not a positive number"));
-    }
-    Ok(v)
 }
 
 /// The rows named in `names` (every row when empty), in table order. `base` is the full
@@ -222,11 +211,6 @@ mod tests {
         assert_eq!(iterations(0.5, 20.0), 10);
         assert_eq!(iterations(0.26, 10.0), 3);
         assert_eq!(iterations(1e-6, 150.0), 1);
-        assert!(parse_budget("0").is_err());
-        assert!(parse_budget("-1").is_err());
-        assert!(parse_budget("nan").is_err());
-        assert!(parse_budget("x").is_err());
-        assert_eq!(parse_budget("0.25"), Ok(0.25));
     }
 
     #[test]

@@ -31,8 +31,10 @@ use nix::unistd::Pid;
 use serde::Serialize;
 use serde_json::Value;
 
-use super::{Args, RunConfig, Transport};
-use crate::commands::bench::sibling;
+use foundobj_process::Transport;
+
+use super::{Args, RunConfig};
+use foundobj_cli::siblings::sibling;
 use foundobj_process::EXIT_RUN_FAILED;
 use foundobj_scoring::RewardRule;
 
