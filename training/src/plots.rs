@@ -8,6 +8,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use foundobj_core::features::image_io::{ColorImage, write_color};
 use plotters::prelude::*;
 
 use crate::error::{Result, TrainingError};
@@ -131,10 +132,33 @@ fn draw(
     title: &str,
     series: &[(&str, Vec<(f64, f64)>)],
 ) -> std::result::Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    draw_lines(&root, title, "iteration", series)?;
-    root.present()?;
+    write_png(path, (900, 500), |root| {
+        root.fill(&WHITE)?;
+        draw_lines(root, title, "iteration", series)
+    })
+}
+
+/// Draws a `size` (width, height) figure with `draw` into memory and writes it to `path` as
+/// a PNG (plotters draws; the one image encoder of the workspace, in `foundobj-core`, writes).
+pub fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(
+        &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    ) -> std::result::Result<(), Box<dyn std::error::Error>>,
+) -> std::result::Result<(), Box<dyn std::error::Error>> {
+    let mut data = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut data, size).into_drawing_area();
+        draw(&root)?;
+        root.present()?;
+    }
+    let image = ColorImage {
+        width: size.0,
+        height: size.1,
+        data,
+    };
+    write_color(path, &image)?;
     Ok(())
 }
 

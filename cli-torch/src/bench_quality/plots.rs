@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::anyhow;
 use foundobj_core::eval::PrPoint;
-use foundobj_training::plots::draw_lines;
+use foundobj_training::plots::{draw_lines, write_png};
 use plotters::prelude::*;
 
 /// A named line.
@@ -31,20 +31,19 @@ pub fn write_panels(
     panels: &[(&str, &str, Vec<Line>)],
 ) -> anyhow::Result<()> {
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root =
-            BitMapBackend::new(path, (1000, height * panels.len() as u32)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let areas = root.split_evenly((panels.len(), 1));
-        for (area, (title, x_desc, lines)) in areas.iter().zip(panels) {
-            let series: Vec<(&str, Vec<(f64, f64)>)> = lines
-                .iter()
-                .filter(|(_, p)| !p.is_empty())
-                .map(|(n, p)| (n.as_str(), p.clone()))
-                .collect();
-            draw_lines(area, title, x_desc, &series)?;
-        }
-        root.present()?;
-        Ok(())
+        write_png(path, (1000, height * panels.len() as u32), |root| {
+            root.fill(&WHITE)?;
+            let areas = root.split_evenly((panels.len(), 1));
+            for (area, (title, x_desc, lines)) in areas.iter().zip(panels) {
+                let series: Vec<(&str, Vec<(f64, f64)>)> = lines
+                    .iter()
+                    .filter(|(_, p)| !p.is_empty())
+                    .map(|(n, p)| (n.as_str(), p.clone()))
+                    .collect();
+                draw_lines(area, title, x_desc, &series)?;
+            }
+            Ok(())
+        })
     };
     draw().map_err(|e| anyhow!("{}: cannot draw: {e}", path.display()))
 }
