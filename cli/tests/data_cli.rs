@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-
 fn fixtures() -> PathBuf {
     std::env::var_os("FOUNDOBJ_FIXTURES")
         .map(PathBuf::from)
