@@ -8,33 +8,17 @@
 #[path = "../../models/tests/support/rgbd_scene.rs"]
 mod rgbd_scene;
 
-use std::path::Path;
-use std::process::{Command, Output};
+#[path = "../../cli/tests/support/bin.rs"]
+mod bin;
 
+use std::process::Command;
+
+use bin::path;
 use foundobj_core::dataset::{Dataset, DatasetManifest};
 use foundobj_core::features::record::read_record;
 
-/// `foundobj-torch ARGS` (which takes every `foundobj` command line).
-fn foundobj(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foundobj-torch"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = foundobj(args);
-    assert!(
-        out.status.success(),
-        "foundobj {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+/// The binary under test (`foundobj-torch` takes every `foundobj` command line).
+const FOUNDOBJ: &str = env!("CARGO_BIN_EXE_foundobj-torch");
 
 #[test]
 fn project_writes_features_and_resumes() {
@@ -127,18 +111,21 @@ fn project_writes_features_and_resumes() {
 fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("scan");
-    ok(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&data),
-        "--scenes",
-        "3",
-        "--fidelity",
-        "scan",
-        "--scan-frames",
-        "48",
-    ]);
+    bin::ok(
+        FOUNDOBJ,
+        &[
+            "synth",
+            "scenes",
+            "--out",
+            path(&data),
+            "--scenes",
+            "3",
+            "--fidelity",
+            "scan",
+            "--scan-frames",
+            "48",
+        ],
+    );
     let dataset = Dataset::open(&data).unwrap();
     assert_eq!(dataset.manifest().feature_dim, 32);
     assert_eq!(
@@ -153,13 +140,10 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
         assert!(data.join("features").join(format!("{name}.json")).is_file());
     }
 
-    let report: serde_json::Value = serde_json::from_str(&ok(&[
-        "synth",
-        "report",
-        "--dataset",
-        path(&data),
-        "--json",
-    ]))
+    let report: serde_json::Value = serde_json::from_str(&bin::ok(
+        FOUNDOBJ,
+        &["synth", "report", "--dataset", path(&data), "--json"],
+    ))
     .unwrap();
     let straddling = report["straddling_superpoints"].as_f64().unwrap();
     assert!(straddling >= 0.03, "straddling {straddling}");
@@ -179,7 +163,7 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
     let unrelated = share("unrelated").expect("adjacent pairs of unrelated classes");
     assert!(unrelated < 0.15, "unrelated above 0.8: {unrelated}");
     assert!(report["ncut"]["ap50"].as_f64().unwrap() > 0.0);
-    let text = ok(&["synth", "report", "--dataset", path(&data)]);
+    let text = bin::ok(FOUNDOBJ, &["synth", "report", "--dataset", path(&data)]);
     assert!(text.contains("NCut on "), "{text}");
     assert!(
         text.contains("superpoints straddling") && text.contains("NCut baseline"),
@@ -189,18 +173,21 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
     // The projection is resumable: a second run skips every scene.
     let frames = data.join("frames");
     let project = || {
-        foundobj(&[
-            "features",
-            "project",
-            "--dataset",
-            path(&data),
-            "--frames",
-            path(&frames),
-            "--extractor",
-            "precomputed",
-            "--device",
-            "cpu",
-        ])
+        bin::run(
+            FOUNDOBJ,
+            &[
+                "features",
+                "project",
+                "--dataset",
+                path(&data),
+                "--frames",
+                path(&frames),
+                "--extractor",
+                "precomputed",
+                "--device",
+                "cpu",
+            ],
+        )
     };
     let out = project();
     assert!(out.status.success());
@@ -212,35 +199,41 @@ fn scanned_rooms_get_projected_features_and_a_realism_report_in_band() {
 
     // Without images: frames but no maps, no features, and a report without NCut.
     let plain = dir.path().join("plain");
-    ok(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&plain),
-        "--scenes",
-        "1",
-        "--feature-dim",
-        "0",
-        "--scan-frames",
-        "24",
-    ]);
+    bin::ok(
+        FOUNDOBJ,
+        &[
+            "synth",
+            "scenes",
+            "--out",
+            path(&plain),
+            "--scenes",
+            "1",
+            "--feature-dim",
+            "0",
+            "--scan-frames",
+            "24",
+        ],
+    );
     assert_eq!(Dataset::open(&plain).unwrap().manifest().feature_dim, 0);
     let scene_frames = plain.join("frames").join("scene0000_00");
     assert!(scene_frames.join("depth").is_dir() && !scene_frames.join("features").exists());
-    let text = ok(&["synth", "report", "--dataset", path(&plain)]);
+    let text = bin::ok(FOUNDOBJ, &["synth", "report", "--dataset", path(&plain)]);
     assert!(
         text.contains("NCut baseline: needs semantic features"),
         "{text}"
     );
     // The parts generator's size flags are refused for a scan rather than ignored.
-    let out = foundobj(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&dir.path().join("sized")),
-        "--min-points",
-        "20000",
-    ]);
+    let out = bin::run(
+        FOUNDOBJ,
+        &[
+            "synth",
+            "scenes",
+            "--out",
+            path(&dir.path().join("sized")),
+            "--min-points",
+            "20000",
+        ],
+    );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--fidelity parts"));
 

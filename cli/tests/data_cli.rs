@@ -2,8 +2,12 @@
 //! superpoints and dbscan on the reference fixtures, and their errors. (Scanned rooms, whose
 //! features `foundobj-torch` projects, are tested with it: `cli-torch/tests/features_cli.rs`.)
 
+#[path = "support/bin.rs"]
+mod bin;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use bin::path;
 
 fn fixtures() -> PathBuf {
     std::env::var_os("FOUNDOBJ_FIXTURES")
@@ -11,26 +15,8 @@ fn fixtures() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures"))
 }
 
-fn foundobj(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foundobj"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = foundobj(args);
-    assert!(
-        out.status.success(),
-        "foundobj {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+/// The binary under test.
+const FOUNDOBJ: &str = env!("CARGO_BIN_EXE_foundobj");
 
 #[test]
 fn synth_inspect_baselines_eval() {
@@ -52,12 +38,12 @@ fn synth_inspect_baselines_eval() {
         "--max-points",
         "25000",
     ];
-    ok(&synth);
-    let again = foundobj(&synth);
+    bin::ok(FOUNDOBJ, &synth);
+    let again = bin::run(FOUNDOBJ, &synth);
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 
-    let inspect = ok(&["inspect", path(&data)]);
+    let inspect = bin::ok(FOUNDOBJ, &["inspect", path(&data)]);
     assert!(
         inspect.contains("scene0000_00") && inspect.contains("scene0001_00"),
         "{inspect}"
@@ -67,17 +53,23 @@ fn synth_inspect_baselines_eval() {
     let mut ap50 = Vec::new();
     for baseline in ["ncut", "superpoints"] {
         let pred = dir.path().join(baseline);
-        ok(&[
-            "baseline",
-            baseline,
-            "--dataset",
-            path(&data),
-            "--out",
-            path(&pred),
-        ]);
+        bin::ok(
+            FOUNDOBJ,
+            &[
+                "baseline",
+                baseline,
+                "--dataset",
+                path(&data),
+                "--out",
+                path(&pred),
+            ],
+        );
         assert!(pred.join("scene0000_00.txt").is_file());
         let gt = data.join("gt");
-        let json = ok(&["eval", "--gt", path(&gt), "--pred", path(&pred), "--json"]);
+        let json = bin::ok(
+            FOUNDOBJ,
+            &["eval", "--gt", path(&gt), "--pred", path(&pred), "--json"],
+        );
         let v: serde_json::Value = serde_json::from_str(&json).unwrap();
         for key in ["ap", "ap50", "ap25"] {
             let x = v[key].as_f64().unwrap();
@@ -93,24 +85,27 @@ fn synth_inspect_baselines_eval() {
         ap50[1]
     );
 
-    ok(&[
-        "synth",
-        "scenes",
-        "--out",
-        path(&data),
-        "--scenes",
-        "1",
-        "--seed",
-        "3",
-        "--fidelity",
-        "parts",
-        "--min-points",
-        "20000",
-        "--max-points",
-        "25000",
-        "--force",
-    ]);
-    let inspect = ok(&["inspect", path(&data)]);
+    bin::ok(
+        FOUNDOBJ,
+        &[
+            "synth",
+            "scenes",
+            "--out",
+            path(&data),
+            "--scenes",
+            "1",
+            "--seed",
+            "3",
+            "--fidelity",
+            "parts",
+            "--min-points",
+            "20000",
+            "--max-points",
+            "25000",
+            "--force",
+        ],
+    );
+    let inspect = bin::ok(FOUNDOBJ, &["inspect", path(&data)]);
     assert!(
         !inspect.contains("scene0001_00"),
         "--force must replace the dataset: {inspect}"
@@ -122,7 +117,10 @@ fn superpoints_reproduce_the_segmentator_fixture() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bunny.segs.json");
     let mesh = fixtures().join("meshes/bunny.ply");
-    ok(&["superpoints", "--mesh", path(&mesh), "--out", path(&out)]);
+    bin::ok(
+        FOUNDOBJ,
+        &["superpoints", "--mesh", path(&mesh), "--out", path(&out)],
+    );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let segs: Vec<u64> = v["segIndices"]
@@ -153,19 +151,22 @@ fn dbscan_reproduces_scikit_learn_and_rejects_bad_files() {
     let dir = tempfile::tempdir().unwrap();
     let (labels, core) = (dir.path().join("labels.txt"), dir.path().join("core.txt"));
     let mesh = fixtures().join("meshes/chair24765.ply");
-    ok(&[
-        "dbscan",
-        "--points",
-        path(&mesh),
-        "--eps",
-        "0.03",
-        "--min-samples",
-        "8",
-        "--out",
-        path(&labels),
-        "--core-out",
-        path(&core),
-    ]);
+    bin::ok(
+        FOUNDOBJ,
+        &[
+            "dbscan",
+            "--points",
+            path(&mesh),
+            "--eps",
+            "0.03",
+            "--min-samples",
+            "8",
+            "--out",
+            path(&labels),
+            "--core-out",
+            path(&core),
+        ],
+    );
     for (ours, theirs) in [(&labels, "labels"), (&core, "core")] {
         let expected = fixtures().join(format!("dbscan/chair24765.eps0.03_min8.{theirs}.txt"));
         let read = |p: &Path| -> Vec<i64> {
@@ -180,17 +181,20 @@ fn dbscan_reproduces_scikit_learn_and_rejects_bad_files() {
 
     let txt = dir.path().join("bad.txt");
     std::fs::write(&txt, "0 0 0\n1 2\n").unwrap();
-    let out = foundobj(&[
-        "dbscan",
-        "--points",
-        path(&txt),
-        "--eps",
-        "0.1",
-        "--min-samples",
-        "2",
-        "--out",
-        path(&labels),
-    ]);
+    let out = bin::run(
+        FOUNDOBJ,
+        &[
+            "dbscan",
+            "--points",
+            path(&txt),
+            "--eps",
+            "0.1",
+            "--min-samples",
+            "2",
+            "--out",
+            path(&labels),
+        ],
+    );
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

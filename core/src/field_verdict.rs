@@ -126,14 +126,7 @@ impl Verification {
 /// The bounding-box centre and longest side of `points`; `None` when all points coincide
 /// (zero extent) or a coordinate is NaN.
 pub fn frame(points: &[[f32; 3]]) -> Option<([f32; 3], f32)> {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
+    let (lo, hi) = crate::mesh::bounding_box(points.iter().copied());
     let scale = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max);
     if scale.is_nan() || scale <= 0.0 {
         return None;

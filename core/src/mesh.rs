@@ -35,3 +35,17 @@ impl Mesh {
         !self.faces.is_empty()
     }
 }
+
+/// The axis-aligned bounding box `(lo, hi)` of `points`; `lo` is +∞ and `hi` −∞ when there
+/// are none. NaN coordinates are skipped per axis (`f32::min`/`max`).
+pub fn bounding_box(points: impl IntoIterator<Item = [f32; 3]>) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    (lo, hi)
+}

@@ -21,6 +21,7 @@
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
+use crate::mesh::bounding_box;
 use crate::scene::Scene;
 use crate::superpoint_stats::{PossibleFilter, SuperpointStats};
 use crate::{Error, Result};
@@ -179,7 +180,7 @@ pub fn ncut_masks(scene: &Scene, config: &NcutConfig) -> Result<Vec<NcutMask>> {
             if voxels < config.min_voxels || voxels > config.max_voxels {
                 continue;
             }
-            let (lo, hi) = bbox(
+            let (lo, hi) = bounding_box(
                 superpoints
                     .iter()
                     .flat_map(|&k| members[k as usize].iter())
@@ -523,18 +524,6 @@ fn representative_members(scene: &Scene, stats: &SuperpointStats) -> Vec<Vec<u32
         members[scene.superpoint[r as usize] as usize].push(r);
     }
     members
-}
-
-fn bbox(points: impl Iterator<Item = [f32; 3]>) -> ([f32; 3], [f32; 3]) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    (lo, hi)
 }
 
 #[cfg(test)]

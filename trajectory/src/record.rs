@@ -33,23 +33,13 @@ pub fn trajectory_record(t: &Trajectory) -> pb::Trajectory {
             .map(|m| pb::MergeStepRecord {
                 region: u32_bytes(m.region.iter().copied()).into(),
                 neighbours: u32_bytes(m.neighbours.iter().copied()).into(),
-                actions: m
-                    .actions
-                    .iter()
-                    .map(|&a| u8::from(a))
-                    .collect::<Vec<_>>()
-                    .into(),
+                actions: flag_bytes(&m.actions).into(),
                 log_probs: f32_bytes(m.log_probs.iter().copied()).into(),
                 value: m.value,
             })
             .collect(),
         rewards: f32_bytes(t.rewards.iter().copied()).into(),
-        dones: t
-            .dones
-            .iter()
-            .map(|&d| u8::from(d))
-            .collect::<Vec<_>>()
-            .into(),
+        dones: flag_bytes(&t.dones).into(),
         region: u32_bytes(t.region.iter().copied()).into(),
         verdict: t.verdict.map(|v| pb::VerdictRecord {
             success: v.success,
@@ -108,6 +98,11 @@ fn floats(field: &str, bytes: &[u8], len: usize) -> Result<Vec<f32>> {
         return Err(bad(format!("`{field}` holds NaN")));
     }
     Ok(values)
+}
+
+/// One byte, 0 or 1, per flag (the encoding [`flags`] checks).
+fn flag_bytes(values: &[bool]) -> Vec<u8> {
+    values.iter().map(|&b| u8::from(b)).collect()
 }
 
 fn flags(field: &str, bytes: &[u8], len: usize) -> Result<Vec<bool>> {
