@@ -90,15 +90,11 @@ impl RunDir {
             ));
         }
         let text = ConfigText::read(&path).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-        let file: OutlineFile = if text.is_sectioned() {
-            text.whole()
-                .map_err(|e| StoreError::Corrupt(e.to_string()))?
-        } else {
-            OutlineFile {
-                dataset: None,
-                train: OutlineTrain::default(),
-            }
-        };
+        // `dataset` is a top-level key and `[train]` a table in every run's file; other keys
+        // are left to the full reader.
+        let file: OutlineFile = text
+            .whole()
+            .map_err(|e| StoreError::Corrupt(e.to_string()))?;
         let dataset = file.dataset.ok_or_else(|| {
             StoreError::Corrupt(format!("{}: missing field `dataset`", path.display()))
         })?;

@@ -2,7 +2,6 @@
 //! (REFERENCE §1.4), written as `sp_feature` into every scene file and as `feature_dim` into
 //! `dataset.toml`. Resumable per scene: a scene whose record (`features/<scene>.json`) names
 //! the same extractor and projection settings is skipped.
-
 //!
 //! The arguments live here; the command runs in `foundobj-torch` (it loads a 2-D model).
 

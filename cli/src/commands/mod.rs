@@ -1,5 +1,5 @@
 //! One module per subcommand: each has its arguments (clap), and those that need no
-//! libtorch their `run`; the tensor commands' `run` is in `foundobj-torch` (`src/torch/`).
+//! libtorch their `run`; the tensor commands' `run` is in `foundobj-torch` (`cli-torch/`).
 
 pub mod baseline;
 pub mod bench;
