@@ -44,6 +44,13 @@ struct Args {
     /// Seed of every random draw.
     #[arg(long)]
     seed: Option<u64>,
+    /// libtorch intra-op threads (overrides the configuration's `threads`; 0 = libtorch's
+    /// default, one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// tokio worker threads of the transports.
+    #[arg(long, default_value_t = 2)]
+    io_threads: usize,
     /// Wait for this many actors to join before the first iteration.
     #[arg(long, default_value_t = 0)]
     actors_expected: usize,
@@ -88,6 +95,9 @@ fn main() -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         train.seed = s;
     }
+    if let Some(t) = args.threads {
+        train.threads = t;
+    }
     let dataset = args
         .dataset
         .clone()
@@ -114,6 +124,7 @@ fn main() -> anyhow::Result<()> {
             resume: args.resume,
             task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
             actors_expected: args.actors_expected,
+            io_threads: args.io_threads.max(1),
             finish_grace: Duration::from_secs_f64(args.finish_grace_s.max(0.0)),
             grpc: GrpcOptions {
                 security,

@@ -23,6 +23,14 @@ pub enum DeviceError {
     },
 }
 
+/// Sets libtorch's intra-op threads of this process (`0` leaves libtorch's default, one per
+/// core).
+pub fn set_compute_threads(threads: usize) {
+    if threads > 0 {
+        tch::set_num_threads(threads as i32);
+    }
+}
+
 /// Resolving a [`DeviceSpec`] on this machine.
 pub trait ResolveDevice {
     /// Resolves the spec against what libtorch can use on this machine.

@@ -89,6 +89,12 @@ struct Args {
     /// How long a batch waits for more candidates when the centre field runs, µs.
     #[arg(long, default_value_t = 2000)]
     max_wait_us: u64,
+    /// libtorch intra-op threads of the centre field (0 = libtorch's default, one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// tokio worker threads of the transports (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    io_threads: usize,
     /// Log format.
     #[arg(long, value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
@@ -169,9 +175,21 @@ fn terminated() -> anyhow::Result<impl std::future::Future<Output = ()>> {
     })
 }
 
-#[tokio::main]
-async fn main() -> anyhow::Result<()> {
+fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    let mut runtime = tokio::runtime::Builder::new_multi_thread();
+    if args.io_threads > 0 {
+        runtime.worker_threads(args.io_threads);
+    }
+    foundobj_models::device::set_compute_threads(args.threads);
+    runtime
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?
+        .block_on(serve(args))
+}
+
+async fn serve(args: Args) -> anyhow::Result<()> {
     // The fail points FAILPOINTS names (none when unset; the fail-fast tests set it).
     let _failpoints = fail::FailScenario::setup();
     let stop = terminated()?;

@@ -98,9 +98,7 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Applies `threads` to libtorch (when set) and resolves `device` on this machine.
     pub fn compute_device(&self) -> Result<tch::Device> {
-        if self.threads > 0 {
-            tch::set_num_threads(self.threads as i32);
-        }
+        foundobj_models::device::set_compute_threads(self.threads);
         self.device
             .parse::<DeviceSpec>()
             .map_err(DeviceError::from)

@@ -127,6 +127,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     text.push_str(&config.to_toml());
     foundobj_core::atomic::write_atomic_bytes(&run_config, text.as_bytes())?;
     if args.single_process {
+        if config.train.threads == 0
+            && let Some(cores) = args.cores
+        {
+            config.train.threads = cores.max(1);
+        }
         single::run(&args, &out, &config, dataset)
     } else {
         supervise::run(&args, &out, &config)

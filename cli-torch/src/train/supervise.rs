@@ -32,6 +32,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use foundobj_process::Transport;
+use foundobj_process::threads::{ProcessThreads, ThreadPlan};
 
 use super::{Args, RunConfig};
 use foundobj_cli::siblings::sibling;
@@ -331,6 +332,7 @@ fn plan_processes(
     args: &Args,
     out: &Path,
     config: &RunConfig,
+    plan: &ThreadPlan,
     logs: &Path,
 ) -> anyhow::Result<(Proc, Proc, String)> {
     let tag = format!("foundobj-{}", std::process::id());
@@ -365,6 +367,12 @@ fn plan_processes(
     {
         reward_args.extend(["--center-field".into(), cf.display().to_string()]);
     }
+    reward_args.extend([
+        "--threads".into(),
+        plan.reward_server.compute.to_string(),
+        "--io-threads".into(),
+        plan.reward_server.io.to_string(),
+    ]);
     let reward = Proc::new("reward-server", "reward-server", reward_args, logs)?;
     let reward_address = match args.transport {
         Transport::Shm => reward_listen.clone(),
@@ -386,6 +394,10 @@ fn plan_processes(
         reward_address.clone(),
         "--task-deadline-s".into(),
         args.task_deadline_s.to_string(),
+        "--threads".into(),
+        compute_threads(config, plan.learner).to_string(),
+        "--io-threads".into(),
+        plan.learner.io.to_string(),
         "--log-format".into(),
         log_format.into(),
     ];
@@ -396,6 +408,21 @@ fn plan_processes(
     Ok((reward, learner, reward_address))
 }
 
+/// The threads of the run's processes on the cores of `--cores` (default: this machine's).
+fn thread_plan(args: &Args) -> ThreadPlan {
+    let cores = args.cores.unwrap_or_else(ThreadPlan::available_cores);
+    ThreadPlan::new(cores, args.actors, 1)
+}
+
+/// A process's libtorch threads: `--threads` (the configuration's `threads`) when set, else
+/// the plan's.
+fn compute_threads(config: &RunConfig, planned: ProcessThreads) -> usize {
+    match config.train.threads {
+        0 => planned.compute,
+        n => n,
+    }
+}
+
 /// Starts the reward server, the learner and the actors.
 fn start_processes(
     args: &Args,
@@ -403,7 +430,21 @@ fn start_processes(
     config: &RunConfig,
     logs: &Path,
 ) -> anyhow::Result<Processes> {
-    let (mut reward, mut learner, reward_address) = plan_processes(args, out, config, logs)?;
+    let plan = thread_plan(args);
+    eprintln!(
+        "threads on {} core(s): learner {}, reward server {}, {} actor(s) {} each{}",
+        plan.cores,
+        compute_threads(config, plan.learner),
+        plan.reward_server.compute,
+        args.actors,
+        compute_threads(config, plan.actor),
+        if config.train.threads > 0 {
+            " (--threads)"
+        } else {
+            ""
+        }
+    );
+    let (mut reward, mut learner, reward_address) = plan_processes(args, out, config, &plan, logs)?;
     reward.start(1, Duration::from_secs(300))?;
     let learner_address = match learner.start(1, Duration::from_secs(300)) {
         Ok(a) => a[0].replace("grpc://", "http://"),
@@ -412,7 +453,7 @@ fn start_processes(
             return Err(e);
         }
     };
-    let threads = config.train.threads.to_string();
+    let threads = compute_threads(config, plan.actor).to_string();
     let dataset = config.dataset.display().to_string();
     let mut actors: Vec<Proc> = (0..args.actors)
         .map(|i| {

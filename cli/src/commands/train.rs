@@ -62,9 +62,16 @@ pub struct Args {
     /// follow).
     #[arg(long)]
     pub max_minutes: Option<f64>,
-    /// libtorch threads per process (0 = its default).
+    /// libtorch threads of the learner and of every actor, overriding the plan of --cores
+    /// (0 = libtorch's default, one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// The cores the run may use (default: every core of this machine). The processes' threads
+    /// are planned to fit them: one compute and one I/O thread each, the cores left over to the
+    /// learner and the reward server (`foundobj_process::threads`); `--single-process` runs
+    /// libtorch on N threads.
+    #[arg(long, value_name = "N")]
+    pub cores: Option<usize>,
     /// How many iterations the rollouts may run ahead of the updates.
     #[arg(long)]
     pub max_policy_lag: Option<u64>,
