@@ -5,6 +5,8 @@
 //! Every random choice (anchor subset, seed candidates, neighbour slots, actions, drops) comes
 //! from the caller's `ChaCha8Rng`, so a rollout is reproducible from a seed.
 
+use std::time::Instant;
+
 use foundobj_models::policy::{PolicyNet, bernoulli_log_prob, categorical_log_prob};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
@@ -15,7 +17,7 @@ use tch::{Device, Kind, Tensor};
 use crate::prepared::PreparedScene;
 use crate::trajectory::{MergeStep, RolloutBatch, SeedStep, Trajectory};
 use crate::{AgentError, Result};
-use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError};
+use foundobj_scoring::{Candidate, RewardScorer, RewardVerdict, ScoreError, ScorePhases};
 
 /// Rollout parameters; defaults are the reference's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -143,6 +145,8 @@ pub struct Sampled {
     pub skipped: usize,
     /// Candidates sent to the scorer.
     pub candidates_scored: usize,
+    /// Where the time went.
+    pub timing: RolloutTiming,
 }
 
 impl Sampled {
@@ -151,6 +155,40 @@ impl Sampled {
         self.trajectories.extend(other.trajectories);
         self.skipped += other.skipped;
         self.candidates_scored += other.candidates_scored;
+        self.timing.add(&other.timing);
+    }
+}
+
+/// Seconds of rollout work by phase. [`run_tasks`] fills the policy and reward phases; an
+/// actor adds what happens around a task (scene preparation, waiting for the task,
+/// submitting). Summed over an iteration's tasks they are `metrics.csv`'s `rollout_*_s` and
+/// `actor_*_s` columns.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RolloutTiming {
+    /// Policy forwards and sampling.
+    pub policy_s: f64,
+    /// Waiting for the scorer's verdicts (in a lockstep call, each task's share by candidates).
+    pub reward_s: f64,
+    /// Preparing the task's scene (an actor's rebuild; the learner times its own apart).
+    pub prepare_s: f64,
+    /// Waiting for the task (an actor asking the learner).
+    pub task_wait_s: f64,
+    /// Submitting the previous task's results (an actor).
+    pub submit_s: f64,
+    /// The scorer's own seconds by phase (a reward server's queue, gates, centre field and
+    /// cut cost; in process the same but the queue), within `reward_s`.
+    pub server: ScorePhases,
+}
+
+impl RolloutTiming {
+    /// Adds `other` phase by phase.
+    pub fn add(&mut self, other: &RolloutTiming) {
+        self.policy_s += other.policy_s;
+        self.reward_s += other.reward_s;
+        self.prepare_s += other.prepare_s;
+        self.task_wait_s += other.task_wait_s;
+        self.submit_s += other.submit_s;
+        self.server.add(&other.server);
     }
 }
 
@@ -296,13 +334,17 @@ fn run_groups(
     config: &RolloutConfig,
 ) -> Result<()> {
     for g in groups.iter_mut().filter(|g| !g.live.is_empty()) {
+        let start = Instant::now();
         seed_step(policy, g.scenes, &mut g.live, config, &mut g.rng);
+        g.batch.timing.policy_s += start.elapsed().as_secs_f64();
     }
     for step in 1..config.max_steps {
         let mut proposals: Vec<(Vec<usize>, usize)> = Vec::with_capacity(groups.len());
         let mut candidates = Vec::new();
         for g in groups.iter_mut() {
+            let start = Instant::now();
             let (active, mine) = propose_merges(policy, g.scenes, &mut g.live, config, &mut g.rng);
+            g.batch.timing.policy_s += start.elapsed().as_secs_f64();
             g.batch.candidates_scored += mine.len();
             proposals.push((active, mine.len()));
             candidates.extend(mine);
@@ -310,7 +352,16 @@ fn run_groups(
         if candidates.is_empty() {
             break;
         }
+        let start = Instant::now();
         let verdicts = scorer.score(&candidates);
+        let reward_s = start.elapsed().as_secs_f64();
+        let server = scorer.take_phases();
+        let total = candidates.len() as f64;
+        for (g, (_, n)) in groups.iter_mut().zip(&proposals) {
+            let share = *n as f64 / total;
+            g.batch.timing.reward_s += reward_s * share;
+            g.batch.timing.server.add(&server.share(share));
+        }
         if verdicts.len() != candidates.len() {
             return Err(AgentError::Scorer(ScoreError::Unavailable(format!(
                 "{} verdicts for {} candidates",

@@ -46,3 +46,44 @@ pub fn features_from_record(bytes: &[u8], num_superpoints: usize, dim: usize) ->
 fn bad_task(what: String) -> AgentError {
     AgentError::Record(format!("rollout task: {what}"))
 }
+
+/// A task's [`RolloutTiming`](crate::rollout::RolloutTiming) as its record.
+pub fn timing_record(t: &crate::rollout::RolloutTiming) -> foundobj_proto::v1::RolloutTiming {
+    foundobj_proto::v1::RolloutTiming {
+        policy_s: t.policy_s,
+        reward_s: t.reward_s,
+        prepare_s: t.prepare_s,
+        task_wait_s: t.task_wait_s,
+        submit_s: t.submit_s,
+        server: Some(foundobj_proto::v1::ScoreTiming {
+            queue_s: t.server.queue_s,
+            eligibility_s: t.server.eligibility_s,
+            center_field_s: t.server.center_field_s,
+            cut_cost_s: t.server.cut_cost_s,
+        }),
+    }
+}
+
+/// The timing an actor reported; a value that is not a finite, non-negative number of
+/// seconds counts as 0 (timing is reported, never trusted with the run).
+pub fn timing_from_record(r: &foundobj_proto::v1::RolloutTiming) -> crate::rollout::RolloutTiming {
+    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
+    crate::rollout::RolloutTiming {
+        policy_s: seconds(r.policy_s),
+        reward_s: seconds(r.reward_s),
+        prepare_s: seconds(r.prepare_s),
+        task_wait_s: seconds(r.task_wait_s),
+        submit_s: seconds(r.submit_s),
+        server: r
+            .server
+            .as_ref()
+            .map_or_else(foundobj_scoring::ScorePhases::default, |t| {
+                foundobj_scoring::ScorePhases {
+                    queue_s: seconds(t.queue_s),
+                    eligibility_s: seconds(t.eligibility_s),
+                    center_field_s: seconds(t.center_field_s),
+                    cut_cost_s: seconds(t.cut_cost_s),
+                }
+            }),
+    }
+}

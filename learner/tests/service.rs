@@ -137,6 +137,7 @@ async fn tasks_deadlines_and_submissions() {
         candidates_scored: 0,
         seconds: 0.1,
         failure: None,
+        timing: None,
     };
     // Wrong policy version, wrong trajectory count, a malformed record, an unknown task.
     let ack = submit(batch(id, 7, 2, vec![])).await;

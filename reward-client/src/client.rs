@@ -14,7 +14,7 @@ use foundobj_security::{AuthChannel, ClientSecurity};
 use crate::convert;
 use crate::error::{Error, Result};
 use crate::shm::{ShmClient, parse_address};
-use foundobj_scoring::{Candidate, SceneBank, ScoreResult};
+use foundobj_scoring::{Candidate, SceneBank, ScorePhases, ScoreResult};
 
 /// A connected client.
 #[derive(Debug, Clone)]
@@ -119,6 +119,16 @@ impl RewardClient {
         candidates: &[Candidate],
         banks: &[SceneBank],
     ) -> Result<Vec<ScoreResult>> {
+        Ok(self.score_timed(candidates, banks).await?.0)
+    }
+
+    /// [`RewardClient::score_with_banks`], and the server's seconds on the request by phase
+    /// (all zero from a server that does not say).
+    pub async fn score_timed(
+        &mut self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Result<(Vec<ScoreResult>, ScorePhases)> {
         let request = pb::ScoreRequest {
             candidates: candidates
                 .iter()
@@ -130,7 +140,13 @@ impl RewardClient {
             banks: banks.iter().map(convert::scene_bank).collect(),
         };
         match self.call(Call::Score(request)).await? {
-            Reply::Score(r) => Ok(r.results.iter().map(convert::result_back).collect()),
+            Reply::Score(r) => Ok((
+                r.results.iter().map(convert::result_back).collect(),
+                r.timing
+                    .as_ref()
+                    .map(convert::score_timing_back)
+                    .unwrap_or_default(),
+            )),
             _ => Err(wrong()),
         }
     }

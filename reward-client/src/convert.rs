@@ -8,7 +8,7 @@ use foundobj_proto::arrays::{f32_values, u32_values};
 use foundobj_proto::v1 as pb;
 
 use crate::error::{Error, Result};
-use foundobj_scoring::{Candidate, Gate, SceneBank, SceneInfo, ScoreResult};
+use foundobj_scoring::{Candidate, Gate, SceneBank, SceneInfo, ScorePhases, ScoreResult};
 
 /// A scene info message.
 pub fn scene_info(info: &SceneInfo) -> pb::SceneInfo {
@@ -440,5 +440,27 @@ mod tests {
                 "{err}"
             );
         }
+    }
+}
+
+/// A request's phases as its timing message.
+pub fn score_timing(p: &ScorePhases) -> pb::ScoreTiming {
+    pb::ScoreTiming {
+        queue_s: p.queue_s,
+        eligibility_s: p.eligibility_s,
+        center_field_s: p.center_field_s,
+        cut_cost_s: p.cut_cost_s,
+    }
+}
+
+/// The phases a timing message reports; a value that is not a finite, non-negative number of
+/// seconds counts as 0 (timing is reported, never trusted).
+pub fn score_timing_back(t: &pb::ScoreTiming) -> ScorePhases {
+    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
+    ScorePhases {
+        queue_s: seconds(t.queue_s),
+        eligibility_s: seconds(t.eligibility_s),
+        center_field_s: seconds(t.center_field_s),
+        cut_cost_s: seconds(t.cut_cost_s),
     }
 }

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use foundobj_proto::v1 as pb;
 use foundobj_scoring::{
-    Candidate, RewardScorer, RewardVerdict, SceneBank, ScoreError, ScoreResult,
+    Candidate, RewardScorer, RewardVerdict, SceneBank, ScoreError, ScorePhases, ScoreResult,
 };
 
 use crate::client::RewardClient;
@@ -21,6 +21,8 @@ pub struct RemoteScorer {
     runtime: tokio::runtime::Handle,
     /// (endpoint, scene) pairs loaded on their server.
     loaded: Mutex<HashSet<(String, String)>>,
+    /// The servers' seconds by phase since the last take.
+    phases: Mutex<ScorePhases>,
 }
 
 impl RemoteScorer {
@@ -31,6 +33,7 @@ impl RemoteScorer {
             pool,
             runtime,
             loaded: Mutex::new(HashSet::new()),
+            phases: Mutex::new(ScorePhases::default()),
         }
     }
 
@@ -58,11 +61,18 @@ impl RemoteScorer {
                     .map_err(context)?;
                 lock().insert(key.clone());
             }
-            match self.runtime.block_on(client.score_with_banks(batch, banks)) {
+            match self.runtime.block_on(client.score_timed(batch, banks)) {
                 Err(Error::NotFound(_)) if attempt == 0 => {
                     lock().remove(&key);
                 }
-                other => return other.map_err(context),
+                Ok((results, phases)) => {
+                    self.phases
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .add(&phases);
+                    return Ok(results);
+                }
+                Err(e) => return Err(context(e)),
             }
         }
         unreachable!("the second attempt returns")
@@ -137,5 +147,9 @@ impl RewardScorer for RemoteScorer {
             }
         }
         out
+    }
+
+    fn take_phases(&self) -> ScorePhases {
+        std::mem::take(&mut *self.phases.lock().unwrap_or_else(|e| e.into_inner()))
     }
 }

@@ -12,7 +12,7 @@ use tokio::sync::oneshot;
 use crate::metrics::Metrics;
 use foundobj_core::cutcost::StoreBank;
 use foundobj_reward_client::error::{Error, Result};
-use foundobj_scoring::{Candidate, SceneBank, ScoreResult, ScoringCore};
+use foundobj_scoring::{Candidate, SceneBank, ScorePhases, ScoreResult, ScoringCore};
 
 /// Limits of the batcher.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,8 +41,13 @@ struct Job {
     candidates: Vec<Candidate>,
     /// The banks the request brought.
     banks: Vec<SceneBank>,
-    reply: oneshot::Sender<Vec<Result<ScoreResult>>>,
+    /// When it was queued.
+    queued: Instant,
+    reply: oneshot::Sender<Scored>,
 }
+
+/// A request's results, in candidate order, and the server's seconds on it by phase.
+pub type Scored = (Vec<Result<ScoreResult>>, ScorePhases);
 
 /// The queue in front of the scoring thread. Dropping it lets the thread finish the queued
 /// requests and exit.
@@ -82,17 +87,15 @@ impl Batcher {
     }
 
     /// Scores `candidates` in the next batch, those of a scene in `banks` against the bank
-    /// brought for it; one result per candidate, in order.
-    pub async fn score(
-        &self,
-        candidates: Vec<Candidate>,
-        banks: Vec<SceneBank>,
-    ) -> Result<Vec<Result<ScoreResult>>> {
+    /// brought for it; one result per candidate, in order, and the seconds the request spent
+    /// queued and its share (by candidates) of its batch's phases.
+    pub async fn score(&self, candidates: Vec<Candidate>, banks: Vec<SceneBank>) -> Result<Scored> {
         let queue = lock(&self.queue).clone().ok_or(Error::ShuttingDown)?;
         let (reply, rx) = oneshot::channel();
         match queue.try_send(Job {
             candidates,
             banks,
+            queued: Instant::now(),
             reply,
         }) {
             Ok(()) => {}
@@ -163,11 +166,22 @@ fn run(core: &ScoringCore, config: &BatchConfig, rx: &Receiver<Job>, metrics: &M
             }
             at += size;
         }
-        let scored = core.score_banked(&all, &banks);
+        let started = Instant::now();
+        let (scored, phases) = core.score_banked_timed(&all, &banks);
         let mut results = scored.into_iter().map(|r| r.map_err(Error::from));
+        let mut queued = 0.0;
         for (job, size) in jobs.into_iter().zip(sizes) {
+            let mut mine = phases.share(size as f64 / total.max(1) as f64);
+            mine.queue_s = started.saturating_duration_since(job.queued).as_secs_f64();
+            queued += mine.queue_s;
             // A caller that went away simply does not get its answer.
-            let _ = job.reply.send(results.by_ref().take(size).collect());
+            let _ = job
+                .reply
+                .send((results.by_ref().take(size).collect(), mine));
         }
+        metrics.observe_phases(&ScorePhases {
+            queue_s: queued,
+            ..phases
+        });
     }
 }

@@ -347,7 +347,7 @@ impl RewardHandler {
             checked_id(&b.scene, &format!("bank {i}"))?;
         }
         let n = candidates.len();
-        let results = self.batcher.score(candidates, banks).await?;
+        let (results, phases) = self.batcher.score(candidates, banks).await?;
         self.metrics.observe_candidates(transport, n);
         let mut out = Vec::with_capacity(n);
         for (i, (r, c)) in results.into_iter().zip(&r.candidates).enumerate() {
@@ -360,7 +360,10 @@ impl RewardHandler {
             }
             out.push(convert::result(&r));
         }
-        Ok(pb::ScoreResponse { results: out })
+        Ok(pb::ScoreResponse {
+            results: out,
+            timing: Some(convert::score_timing(&phases)),
+        })
     }
 
     async fn get_bank(&self, r: &pb::GetBankRequest) -> Result<pb::GetBankResponse> {

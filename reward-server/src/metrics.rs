@@ -3,8 +3,8 @@
 use std::sync::Arc;
 
 use prometheus::{
-    Encoder, HistogramOpts, HistogramVec, IntCounterVec, IntGauge, IntGaugeVec, Opts, Registry,
-    TextEncoder,
+    CounterVec, Encoder, HistogramOpts, HistogramVec, IntCounterVec, IntGauge, IntGaugeVec, Opts,
+    Registry, TextEncoder,
 };
 
 use foundobj_reward_client::error::{Error, Result};
@@ -17,6 +17,7 @@ pub struct Metrics {
     candidates: IntCounterVec,
     latency: HistogramVec,
     batch: HistogramVec,
+    phases: CounterVec,
     bank_entries: IntGaugeVec,
     scenes: IntGauge,
 }
@@ -49,6 +50,18 @@ impl Metrics {
                         "Requests by transport, method and status code",
                     ),
                     &["transport", "method", "code"],
+                ),
+            )?,
+            phases: metric(
+                &registry,
+                CounterVec::new(
+                    Opts::new(
+                        "reward_phase_seconds_total",
+                        "Scoring time by phase: queue (waiting for the scoring thread and for \
+                         the batch to fill, summed over requests), eligibility, center_field \
+                         (DBSCAN included), cut_cost (with the bank and the verdict)",
+                    ),
+                    &["phase"],
                 ),
             )?,
             candidates: metric(
@@ -114,6 +127,20 @@ impl Metrics {
         self.batch
             .with_label_values(&[] as &[&str])
             .observe(candidates as f64);
+    }
+
+    /// Adds one batch's seconds by phase (its requests' queueing summed).
+    pub fn observe_phases(&self, p: &foundobj_scoring::ScorePhases) {
+        for (phase, seconds) in [
+            ("queue", p.queue_s),
+            ("eligibility", p.eligibility_s),
+            ("center_field", p.center_field_s),
+            ("cut_cost", p.cut_cost_s),
+        ] {
+            self.phases
+                .with_label_values(&[phase])
+                .inc_by(seconds.max(0.0));
+        }
     }
 
     /// Sets a scene's bank size.

@@ -25,6 +25,7 @@ pub use eligibility::{Eligibility, Gate};
 pub use error::{Error, Result};
 pub use scene_state::{SceneInfo, SceneSource};
 pub use score::{
-    Candidate, Evidence, GeometricEvidence, SceneBank, ScoreResult, ScoringCore, SemanticEvidence,
+    Candidate, Evidence, GeometricEvidence, SceneBank, ScorePhases, ScoreResult, ScoringCore,
+    SemanticEvidence,
 };
 pub use verdict::{RewardScorer, RewardVerdict, ScoreError, WithBanks, pseudo_score};

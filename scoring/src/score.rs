@@ -143,6 +143,43 @@ pub struct ScoringCore {
     geometric_cache: Mutex<HashMap<GeometricKey, GeometricEvidence>>,
     /// Candidates answered from the cache, and those the centre field ran on.
     geometric_counts: [std::sync::atomic::AtomicU64; 2],
+    /// Seconds by phase since the last [`ScoringCore::take_phases`].
+    phases: Mutex<ScorePhases>,
+}
+
+/// Seconds a scorer spent on candidates, by phase: waiting in a reward server's queue (and
+/// for its batch to fill), the eligibility gates, the centre field (the geometric path,
+/// DBSCAN included), and the cut cost with its bank (the semantic path and the verdict).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ScorePhases {
+    /// Queued at a reward server (0 in process).
+    pub queue_s: f64,
+    /// The eligibility gates.
+    pub eligibility_s: f64,
+    /// The centre field and its DBSCAN check.
+    pub center_field_s: f64,
+    /// The cut cost, its bank, and the verdict.
+    pub cut_cost_s: f64,
+}
+
+impl ScorePhases {
+    /// Adds `other` phase by phase.
+    pub fn add(&mut self, other: &ScorePhases) {
+        self.queue_s += other.queue_s;
+        self.eligibility_s += other.eligibility_s;
+        self.center_field_s += other.center_field_s;
+        self.cut_cost_s += other.cut_cost_s;
+    }
+
+    /// `fraction` of every phase (a request's share of a batch).
+    pub fn share(&self, fraction: f64) -> ScorePhases {
+        ScorePhases {
+            queue_s: self.queue_s * fraction,
+            eligibility_s: self.eligibility_s * fraction,
+            center_field_s: self.center_field_s * fraction,
+            cut_cost_s: self.cut_cost_s * fraction,
+        }
+    }
 }
 
 impl std::fmt::Debug for ScoringCore {
@@ -168,6 +205,7 @@ impl ScoringCore {
             pending_banks: Mutex::new(BTreeMap::new()),
             geometric_cache: Mutex::new(HashMap::new()),
             geometric_counts: Default::default(),
+            phases: Mutex::new(ScorePhases::default()),
         })
     }
 
@@ -189,6 +227,7 @@ impl ScoringCore {
             pending_banks: Mutex::new(BTreeMap::new()),
             geometric_cache: Mutex::new(HashMap::new()),
             geometric_counts: Default::default(),
+            phases: Mutex::new(ScorePhases::default()),
         })
     }
 
@@ -377,7 +416,18 @@ impl ScoringCore {
         candidates: &[Candidate],
         banks: &[Option<&StoreBank>],
     ) -> Vec<Result<ScoreResult>> {
+        self.score_banked_timed(candidates, banks).0
+    }
+
+    /// [`ScoringCore::score_banked`], and the seconds it spent by phase (also added to what
+    /// [`ScoringCore::take_phases`] returns).
+    pub fn score_banked_timed(
+        &self,
+        candidates: &[Candidate],
+        banks: &[Option<&StoreBank>],
+    ) -> (Vec<Result<ScoreResult>>, ScorePhases) {
         assert_eq!(banks.len(), candidates.len(), "one bank slot per candidate");
+        let start = std::time::Instant::now();
         let prepared: Vec<Result<(Arc<LoadedScene>, Eligibility)>> = candidates
             .iter()
             .map(|c| {
@@ -387,10 +437,14 @@ impl ScoringCore {
                 Ok((scene, e))
             })
             .collect();
+        let eligibility_s = start.elapsed().as_secs_f64();
+        let field_start = std::time::Instant::now();
         let geometric = self.geometric(candidates, &prepared);
+        let center_field_s = field_start.elapsed().as_secs_f64();
+        let cut_start = std::time::Instant::now();
         // Brought banks, built once per distinct bank and scene.
         let mut built: Vec<(*const StoreBank, String, Result<Arc<CostBank>>)> = Vec::new();
-        prepared
+        let results = prepared
             .into_iter()
             .zip(geometric)
             .zip(candidates)
@@ -403,7 +457,23 @@ impl ScoringCore {
                 };
                 self.finish(&scene, c, eligibility, g?, brought.as_deref())
             })
-            .collect()
+            .collect();
+        let phases = ScorePhases {
+            queue_s: 0.0,
+            eligibility_s,
+            center_field_s,
+            cut_cost_s: cut_start.elapsed().as_secs_f64(),
+        };
+        self.phases
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .add(&phases);
+        (results, phases)
+    }
+
+    /// The seconds spent by phase since the last call (or since the core was made).
+    pub fn take_phases(&self) -> ScorePhases {
+        std::mem::take(&mut *self.phases.lock().unwrap_or_else(|e| e.into_inner()))
     }
 
     /// The bank `bank` makes for `scene`, from `built` or built now.

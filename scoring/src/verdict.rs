@@ -2,7 +2,7 @@
 //! object? The scorer (the scoring core in process, or the reward servers over a transport)
 //! combines the semantic cut-cost test and the geometric centre-field test (REFERENCE §3, §4).
 
-use crate::score::{Candidate, SceneBank, ScoreResult, ScoringCore};
+use crate::score::{Candidate, SceneBank, ScorePhases, ScoreResult, ScoringCore};
 
 /// The pseudo-label score of an accepted region (REFERENCE §2.8) from the tests that passed:
 /// `cost` when the semantic test passed, `s3d` (the dominant-cluster fraction) when the
@@ -168,6 +168,12 @@ pub trait RewardScorer: Send + Sync {
         candidates: &[Candidate],
         banks: &[SceneBank],
     ) -> Vec<Result<RewardVerdict, ScoreError>>;
+
+    /// The seconds the scoring behind this scorer spent by phase on its calls since the last
+    /// take (all zero where it is not measured).
+    fn take_phases(&self) -> ScorePhases {
+        ScorePhases::default()
+    }
 }
 
 /// The scoring core in process (`foundobj train --single-process`, `segment --reward`).
@@ -181,6 +187,10 @@ impl RewardScorer for ScoringCore {
             .into_iter()
             .map(|r| r.map(|s| RewardVerdict::of(&s)).map_err(ScoreError::from))
             .collect()
+    }
+
+    fn take_phases(&self) -> ScorePhases {
+        ScoringCore::take_phases(self)
     }
 }
 
@@ -205,5 +215,9 @@ impl RewardScorer for WithBanks<'_> {
         }
         let all: Vec<SceneBank> = banks.iter().chain(self.banks).cloned().collect();
         self.inner.score_with_banks(candidates, &all)
+    }
+
+    fn take_phases(&self) -> ScorePhases {
+        self.inner.take_phases()
     }
 }

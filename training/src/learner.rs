@@ -107,6 +107,20 @@ pub struct Plan {
     features: Vec<Tensor>,
     rng: ChaCha8Rng,
     planned_at: Instant,
+    timing: PlanTiming,
+}
+
+/// Seconds of the learner's work on one iteration outside the update.
+#[derive(Debug, Clone, Copy, Default)]
+struct PlanTiming {
+    /// The whole plan (scene choice, preparation, features, anchors).
+    plan_s: f64,
+    /// Preparing the picked scenes.
+    prepare_s: f64,
+    /// The backbone's features (no gradient).
+    features_s: f64,
+    /// Waiting for the tasks' results (in one process: rolling them out).
+    wait_s: f64,
 }
 
 impl std::fmt::Debug for Plan {
@@ -124,6 +138,12 @@ impl Plan {
     pub fn task_scene(&self, task: usize) -> (&PreparedScene, &Tensor) {
         let b = self.tasks[task].batch_index;
         (&self.prepared[b], &self.features[b])
+    }
+
+    /// Counts `seconds` of waiting for (or, in one process, running) the plan's rollouts
+    /// (`metrics.csv`'s `wait_s`).
+    pub fn add_wait(&mut self, seconds: f64) {
+        self.timing.wait_s += seconds;
     }
 
     /// What a trajectory record of task `task` must agree with.
@@ -342,6 +362,7 @@ impl<'a> Learner<'a> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n = self.scenes.len();
         let picks = sample(&mut rng, n, self.config.scenes_per_batch.min(n)).into_vec();
+        let preparing = Instant::now();
         let prepared: Vec<PreparedScene> = picks
             .iter()
             .map(|&s| {
@@ -356,8 +377,11 @@ impl<'a> Learner<'a> {
             .iter()
             .map(|p| p.backbone_input(self.device))
             .collect();
+        let prepare_s = preparing.elapsed().as_secs_f64();
+        let featuring = Instant::now();
         let features: Vec<Tensor> =
             tch::no_grad(|| inputs.iter().map(|i| self.backbone.forward(i)).collect());
+        let features_s = featuring.elapsed().as_secs_f64();
         let refs: Vec<&PreparedScene> = prepared.iter().collect();
         let anchors = select_anchors(&refs, &self.config.rollout, &mut rng);
         let tasks = prepared
@@ -393,6 +417,12 @@ impl<'a> Learner<'a> {
             features,
             rng,
             planned_at,
+            timing: PlanTiming {
+                plan_s: planned_at.elapsed().as_secs_f64(),
+                prepare_s,
+                features_s,
+                wait_s: 0.0,
+            },
         })
     }
 
@@ -426,6 +456,7 @@ impl<'a> Learner<'a> {
             inputs,
             mut rng,
             planned_at,
+            timing,
             ..
         } = plan;
         let mut sampled = Sampled::default();
@@ -436,6 +467,7 @@ impl<'a> Learner<'a> {
             sampled.extend(result);
         }
         let rollout_s = planned_at.elapsed().as_secs_f64();
+        let rollout_timing = sampled.timing;
         let batch = finish_batch(sampled, &self.config.rollout, &mut rng);
 
         let update_start = Instant::now();
@@ -459,8 +491,12 @@ impl<'a> Learner<'a> {
         );
         let update_s = update_start.elapsed().as_secs_f64();
 
+        let storing = Instant::now();
         let new_masks = self.collect_pseudo_masks(&batch.trajectories, &picks, it)?;
+        let store_s = storing.elapsed().as_secs_f64();
+        let diagnosing = Instant::now();
         let diagnostics = self.diagnose(&batch.trajectories, &picks)?;
+        let diagnostics_s = diagnosing.elapsed().as_secs_f64();
         let seconds = self.last_finish.elapsed().as_secs_f64();
         self.last_finish = Instant::now();
         self.elapsed_s += seconds;
@@ -510,6 +546,23 @@ impl<'a> Learner<'a> {
         row.set("iter_per_s", 1.0 / seconds);
         row.set("trajectories_per_s", sampled / seconds);
         row.set("candidates_per_s", batch.candidates_scored as f64 / seconds);
+        row.set("plan_s", timing.plan_s);
+        row.set("prepare_s", timing.prepare_s);
+        row.set("features_s", timing.features_s);
+        row.set("wait_s", timing.wait_s);
+        row.set("store_s", store_s);
+        row.set("diagnostics_s", diagnostics_s);
+        row.set("rollout_policy_s", rollout_timing.policy_s);
+        row.set("rollout_reward_s", rollout_timing.reward_s);
+        row.set("score_queue_s", rollout_timing.server.queue_s);
+        row.set("score_eligibility_s", rollout_timing.server.eligibility_s);
+        row.set("score_center_field_s", rollout_timing.server.center_field_s);
+        row.set("score_cut_cost_s", rollout_timing.server.cut_cost_s);
+        if transport.is_some() {
+            row.set("actor_prepare_s", rollout_timing.prepare_s);
+            row.set("actor_task_wait_s", rollout_timing.task_wait_s);
+            row.set("actor_submit_s", rollout_timing.submit_s);
+        }
         if let Some(t) = transport {
             row.set("lag_min", t.lag.0);
             row.set("lag_mean", t.lag.1);
@@ -675,11 +728,19 @@ impl<'a> Learner<'a> {
         let it = self.iteration;
         let every = self.config.eval_every;
         if every > 0 && (it == 1 || it.is_multiple_of(every)) && it < self.config.iterations {
+            let evaluating = Instant::now();
             self.evaluate_into_metrics()?;
+            self.metrics
+                .amend_last(&[("eval_s", evaluating.elapsed().as_secs_f64())])?;
         }
         if self.config.checkpoint_every > 0 && it.is_multiple_of(self.config.checkpoint_every) {
+            let saving = Instant::now();
             self.checkpoint()?;
             crate::plots::write_plots(&self.run.plots(), self.metrics.rows())?;
+            // Timed into the row after the checkpoint holds it: a resumed run's row keeps
+            // the column empty, as the checkpoint's copy of the run had it.
+            self.metrics
+                .amend_last(&[("checkpoint_s", saving.elapsed().as_secs_f64())])?;
         }
         Ok(())
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Result, TrainingError};
 
 /// The columns of `metrics.csv`, in order.
-pub const COLUMNS: [&str; 51] = [
+pub const COLUMNS: [&str; 68] = [
     "iteration",
     "elapsed_s",
     "scenes",
@@ -58,6 +58,23 @@ pub const COLUMNS: [&str; 51] = [
     "submissions_duplicate",
     "submissions_rejected",
     "actors",
+    "plan_s",
+    "prepare_s",
+    "features_s",
+    "wait_s",
+    "store_s",
+    "diagnostics_s",
+    "checkpoint_s",
+    "eval_s",
+    "rollout_policy_s",
+    "rollout_reward_s",
+    "score_queue_s",
+    "score_eligibility_s",
+    "score_center_field_s",
+    "score_cut_cost_s",
+    "actor_prepare_s",
+    "actor_task_wait_s",
+    "actor_submit_s",
 ];
 
 /// One row: a value (or nothing) per column of [`COLUMNS`].
@@ -101,13 +118,16 @@ pub fn column(name: &str) -> Option<usize> {
     COLUMNS.iter().position(|c| *c == name)
 }
 
-/// The rows of a `metrics.csv` written by this version (read only). Errors name the file and
-/// the line.
+/// The rows of a `metrics.csv` written by this version or an earlier one (read only). Errors
+/// name the file and the line.
 pub fn read_rows(path: &Path) -> Result<Vec<MetricsRow>> {
     let text = std::fs::read_to_string(path).map_err(|e| TrainingError::io(path, e))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
-    if header != COLUMNS.join(",") {
+    // An earlier version's file has the first columns of this one (columns are only ever
+    // added at the end): its rows read with the newer columns empty.
+    let known: Vec<&str> = header.split(',').collect();
+    if known.len() > COLUMNS.len() || known != COLUMNS[..known.len()] {
         return Err(TrainingError::Corrupt(format!(
             "{}: header differs from this version's columns",
             path.display()
@@ -231,5 +251,18 @@ mod tests {
         assert_eq!(resumed.rows().len(), 2);
         assert_eq!(resumed.rows()[1].get("success_rate"), Some(0.5));
         assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 3);
+    }
+
+    #[test]
+    fn an_earlier_versions_file_reads_with_the_newer_columns_empty() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let old = COLUMNS[..3].join(",");
+        std::fs::write(&path, format!("{old}\n1,2.5,3\n")).unwrap();
+        let rows = read_rows(&path).unwrap();
+        assert_eq!(rows[0].get("elapsed_s"), Some(2.5));
+        assert_eq!(rows[0].get("plan_s"), None);
+        std::fs::write(&path, "iteration,bogus\n1,2\n").unwrap();
+        assert!(read_rows(&path).is_err());
     }
 }

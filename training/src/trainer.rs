@@ -72,8 +72,10 @@ impl<'a> Trainer<'a> {
             let ahead =
                 (self.learner.iteration() + 1 + config.max_policy_lag).min(config.iterations);
             while self.learner.planned() < ahead {
-                let plan = self.learner.plan()?;
+                let mut plan = self.learner.plan()?;
+                let rolling = std::time::Instant::now();
                 let results = self.roll_out(&plan)?;
+                plan.add_wait(rolling.elapsed().as_secs_f64());
                 queue.push_back((plan, results));
             }
             let (plan, results) = queue

@@ -23,7 +23,7 @@ use tch::nn::VarStore;
 
 use crate::{ActorError, Result};
 use foundobj_agent::rollout::run_task;
-use foundobj_agent::wire::{features_from_record, trajectory_record};
+use foundobj_agent::wire::{features_from_record, timing_record, trajectory_record};
 use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig};
 use foundobj_reward_client::{RemoteScorer, convert};
 use foundobj_scoring::{SceneBank, WithBanks};
@@ -192,9 +192,7 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
     } else {
         config.threads
     };
-    if threads > 0 {
-        tch::set_num_threads(threads as i32);
-    }
+    foundobj_models::device::set_compute_threads(threads);
     {
         let _guard = runtime.enter();
         link.borrow().watch(&options.id);
@@ -287,6 +285,9 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
             failure,
         )
     };
+    // Since the last submission ended (the wait for the next task), and how long it took.
+    let mut idle_since = Instant::now();
+    let mut last_submit_s = 0.0;
     while !stop.load(Ordering::Acquire) {
         let request = pb::NextTaskRequest {
             actor_id: options.id.clone(),
@@ -336,6 +337,7 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
                 continue;
             }
         }
+        let task_wait_s = idle_since.elapsed().as_secs_f64();
         // A reward server that fails (restarting, say) is waited for: the same task is rolled
         // out again from its seed, up to the give-up time. A failure that rolling out again
         // cannot fix goes back to the learner with the task.
@@ -352,7 +354,11 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
             }
         };
         let sampled = match rolled {
-            Ok(s) => s,
+            Ok(mut s) => {
+                s.timing.task_wait_s = task_wait_s;
+                s.timing.submit_s = last_submit_s;
+                s
+            }
             Err(e) => {
                 fail_task(&task, e)?;
                 continue;
@@ -368,7 +374,9 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
             candidates_scored: sampled.candidates_scored as u32,
             seconds: started.elapsed().as_secs_f64(),
             failure: None,
+            timing: Some(timing_record(&sampled.timing)),
         };
+        let submitting = Instant::now();
         let ack = submit(
             runtime,
             give_up,
@@ -377,6 +385,8 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
             &batch,
             "submitting trajectories",
         )?;
+        last_submit_s = submitting.elapsed().as_secs_f64();
+        idle_since = Instant::now();
         if ack.accepted {
             summary.tasks += 1;
             summary.trajectories += batch.trajectories.len() as u64;
@@ -501,8 +511,10 @@ impl Worker {
                 .map_err(|e| ActorError::Task(format!("task {}: scene {id}: {e}", task.task_id)))?;
             self.scenes.insert(id.clone(), scene);
         }
+        let preparing = Instant::now();
         let prepared =
             PreparedScene::new(&self.scenes[id], task.augment_seed, &self.config.prepare)?;
+        let prepare_s = preparing.elapsed().as_secs_f64();
         let (_, policy) = &self.policies[&task.policy_version];
         let dim = policy.config().dim as usize;
         if task.feature_dim as usize != dim {
@@ -520,7 +532,7 @@ impl Worker {
             inner: scorer,
             banks: &banks,
         };
-        Ok(run_task(
+        let mut sampled = run_task(
             policy,
             &prepared,
             &features,
@@ -528,6 +540,8 @@ impl Worker {
             task.seed,
             &scorer,
             &self.config.rollout,
-        )?)
+        )?;
+        sampled.timing.prepare_s = prepare_s;
+        Ok(sampled)
     }
 }

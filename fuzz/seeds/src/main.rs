@@ -484,6 +484,7 @@ fn trajectory_batch(dir: &Path) -> Result<()> {
         candidates_scored: 9,
         seconds: 0.5,
         failure: None,
+        timing: None,
     };
     write(
         dir,

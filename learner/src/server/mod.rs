@@ -56,6 +56,8 @@ pub struct ServeOptions {
     pub task_deadline: Duration,
     /// Wait for this many actors to join before the first iteration.
     pub actors_expected: usize,
+    /// tokio worker threads of the transports.
+    pub io_threads: usize,
     /// When the run is complete, keep answering for up to this long, until every actor seen
     /// within it has been told the run is over (an actor busy with a rollout, or cut off for a
     /// while, then exits cleanly instead of retrying a learner that has gone).
@@ -227,7 +229,7 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
         tx,
     ));
     let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(options.io_threads.max(1))
         .enable_all()
         .thread_name("learner-io")
         .build()
@@ -421,9 +423,10 @@ fn drive_iterations(
             queue_plan(state, &plan, learner.config());
             plans.push_back(plan);
         }
-        let plan = plans.pop_front().expect("the next iteration is planned");
+        let mut plan = plans.pop_front().expect("the next iteration is planned");
         let it = plan.iteration;
         // Wait for every task of this iteration.
+        let waiting = Instant::now();
         loop {
             let have = arrivals.get(&it).map_or(0, |a| a.results.len());
             if have == plan.tasks.len() {
@@ -455,6 +458,7 @@ fn drive_iterations(
                 }
             }
         }
+        plan.add_wait(waiting.elapsed().as_secs_f64());
         let a = arrivals.remove(&it).unwrap_or_default();
         let counters = state
             .book

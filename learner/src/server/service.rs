@@ -265,6 +265,11 @@ impl LearnerState {
                 trajectories,
                 skipped: batch.skipped as usize,
                 candidates_scored: batch.candidates_scored as usize,
+                timing: batch
+                    .timing
+                    .as_ref()
+                    .map(foundobj_agent::wire::timing_from_record)
+                    .unwrap_or_default(),
             },
             actor: batch.actor_id.clone(),
             policy_version: batch.policy_version,
