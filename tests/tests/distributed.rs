@@ -201,7 +201,78 @@ fn one_or_two_actors_give_the_single_process_metrics() {
             );
         }
         assert_eq!(column(&distributed, "lag_max"), ["0", "1", "1"]);
+        // Every iteration says where its time went: the learner's phases, the rollouts' and
+        // (only from actors) the actors' own; the reward server's phases come with its answers.
+        let positive = |run: &Path, name: &str| {
+            column(run, name)
+                .iter()
+                .all(|v| v.parse::<f64>().is_ok_and(|x| x > 0.0))
+        };
+        for name in [
+            "plan_s",
+            "features_s",
+            "wait_s",
+            "update_s",
+            "rollout_policy_s",
+            "rollout_reward_s",
+            "score_eligibility_s",
+            "score_cut_cost_s",
+        ] {
+            assert!(positive(&single, name), "single process: {name}");
+            assert!(positive(&distributed, name), "{actors} actor(s): {name}");
+        }
+        for name in ["actor_prepare_s", "actor_task_wait_s", "score_queue_s"] {
+            assert!(positive(&distributed, name), "{actors} actor(s): {name}");
+            assert!(
+                column(&single, name)
+                    .iter()
+                    .all(|v| v.is_empty() || v == "0"),
+                "single process: {name}"
+            );
+        }
     }
+}
+
+/// `bench rollout`: the single process and one actor over shared memory on the same dataset
+/// and seed, with the same thread counts (the test's `threads = 1`): the table says the
+/// actor's run reproduced the single process exactly, and rollout.json has the split.
+#[test]
+fn bench_rollout_compares_the_distributed_run_with_the_single_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let out = tmp.path().join("bench");
+    let o = foundobj()
+        .args(["bench", "rollout", "--dataset", s(&ds), "--out", s(&out)])
+        .args(["--config", s(&tmp.path().join("cfg.toml"))])
+        .args(["--iterations", "3", "--actors", "1", "--transports", "shm"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("| shm | 1 |"))
+        .unwrap_or_else(|| panic!("no shm row in\n{stdout}"));
+    assert!(row.contains("| exact |"), "{row}");
+    assert!(
+        stdout.lines().any(|l| l.starts_with("| single-process |")),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("rollout.json")).unwrap()).unwrap();
+    let rows = json.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        assert!(r["iterations_per_s"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["split"]["update_s"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    assert!(rows[0]["split"].get("actor_prepare_s").is_none());
+    assert!(rows[1]["split"]["actor_prepare_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(rows[1]["same_metrics"], "exact");
 }
 
 #[test]

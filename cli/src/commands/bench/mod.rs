@@ -23,8 +23,9 @@ use rand::{Rng, SeedableRng};
 pub enum Command {
     /// Round trip (p50/p99) and candidates/s of Score requests to a running reward server.
     Reward(RewardArgs),
-    /// Rollout throughput of the distributed run for 1, 2, 4 actors and 1–2 reward servers
-    /// (`--netns`: across network-namespace hosts).
+    /// Throughput of the main job: `foundobj train` in one process and with 1, 2 actors over
+    /// shared memory and gRPC, with the time split per iteration (`--netns`: the distributed
+    /// run across network-namespace hosts).
     Rollout(rollout::RolloutArgs),
     /// Load test of a reward server started here: concurrent gRPC and shared-memory clients
     /// with valid and invalid requests; latency, status codes by kind, resident memory.

@@ -1,14 +1,20 @@
-//! `foundobj bench rollout`: rollout throughput of the distributed run for several actor and
-//! reward-server counts — on loopback, or (`--netns`, root) across network-namespace hosts
-//! (learner on one, the reward servers on another, one host per actor). Each configuration
-//! is a fresh run of `--iterations` iterations; the first iteration (start-up, NCut masks,
-//! first policy fetch) is left out of the rates.
+//! `foundobj bench rollout`: the main job's throughput. On this machine (the default) it runs
+//! `foundobj train` — the single process, then the supervised run with every `--actors` count
+//! over every `--transports` transport — on the same dataset, seeds and iterations, and prints
+//! iterations/s and trajectories/s beside the single process's, whether the run reproduced the
+//! single process's metrics, and where each iteration's time went (`metrics.csv`'s split:
+//! the learner's planning, waiting and update, the rollouts' policy and reward time, the
+//! actors' scene preparation, task waits and submissions). With `--netns` (root) it measures
+//! the distributed run across network-namespace hosts instead — learner on one, the reward
+//! servers on another, one host per actor — for several reward-server counts. The first
+//! iteration (start-up, NCut masks, first policy fetch) is left out of every rate.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use foundobj_process::Transport;
 use foundobj_process::netns::Topology;
 
 use crate::siblings::sibling;
@@ -21,37 +27,337 @@ pub struct RolloutArgs {
     #[arg(long)]
     pub dataset: Option<PathBuf>,
     /// Actor counts to measure.
-    #[arg(long, value_delimiter = ',', default_value = "1,2,4")]
-    pub actors: Vec<usize>,
-    /// Reward-server counts to measure.
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    pub actors: Vec<usize>,
+    /// Transports of the supervised runs (on this machine).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "shm,grpc")]
+    pub transports: Vec<Transport>,
+    /// Leave out the single-process run (then no ratio is printed).
+    #[arg(long)]
+    pub no_single_process: bool,
+    /// Reward-server counts to measure (`--netns` only: a run on this machine has one).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
     pub reward_servers: Vec<usize>,
-    /// Iterations per configuration (the first is not timed).
-    #[arg(long, default_value_t = 4)]
+    /// Iterations per run (the first is not timed).
+    #[arg(long, default_value_t = 12)]
     pub iterations: u64,
-    /// A `[train]` TOML for the runs (default: the reference's settings).
+    /// Seed of every run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// A `[train]` TOML for the runs (default: `foundobj train`'s settings).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Cores the runs may use (`foundobj train --cores`; default: every core).
+    #[arg(long)]
+    pub cores: Option<usize>,
     /// Run across network-namespace hosts (needs root).
     #[arg(long)]
     pub netns: bool,
-    /// libtorch threads per process.
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
+    /// libtorch threads per process (`foundobj train --threads`; default: the plan of
+    /// `--cores`, and 1 across namespace hosts).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Where to keep the runs and `rollout.json` (default: a temporary folder).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
-/// One measured configuration.
+/// The split columns of `metrics.csv`, in the order printed.
+const SPLIT: [&str; 17] = [
+    "plan_s",
+    "prepare_s",
+    "features_s",
+    "wait_s",
+    "update_s",
+    "store_s",
+    "diagnostics_s",
+    "checkpoint_s",
+    "rollout_policy_s",
+    "rollout_reward_s",
+    "score_queue_s",
+    "score_eligibility_s",
+    "score_center_field_s",
+    "score_cut_cost_s",
+    "actor_prepare_s",
+    "actor_task_wait_s",
+    "actor_submit_s",
+];
+
+/// The columns of `metrics.csv` that do not depend on timing: a run that reproduces the
+/// single process has the same values in all of them. The first [`SAMPLED`] are what the
+/// rollouts drew and the rewards said; the rest are the update's losses, whose last digits
+/// depend on how many threads libtorch's reductions ran on.
+const DETERMINISTIC: [&str; 16] = [
+    "iteration",
+    "tasks",
+    "trajectories",
+    "kept_trajectories",
+    "skipped_anchors",
+    "success_rate",
+    "success_rate_at_default",
+    "mean_return",
+    "candidates_scored",
+    "pseudo_masks",
+    "loss",
+    "loss_surrogate",
+    "loss_critic",
+    "entropy_seed",
+    "entropy_merge",
+    "approx_kl",
+];
+
+/// How many of [`DETERMINISTIC`] describe the sampled trajectories.
+const SAMPLED: usize = 10;
+
+/// How a run's deterministic columns compare with the single process's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+enum Same {
+    /// Every cell equal.
+    Exact,
+    /// The trajectories, verdicts and pseudo masks equal; the losses within 1e-4 (relative,
+    /// or two units of the printed last digit) of each other, as libtorch's reductions on
+    /// another thread count give them.
+    SameTrajectories,
+    /// Something else differs.
+    No,
+}
+
+impl Same {
+    fn of(a: &[Vec<String>], b: &[Vec<String>]) -> Same {
+        if a == b {
+            return Same::Exact;
+        }
+        let close = |x: &str, y: &str| match (x.parse::<f64>(), y.parse::<f64>()) {
+            // Relative, or two units of the last digit metrics.csv prints.
+            (Ok(x), Ok(y)) => (x - y).abs() <= (1e-4 * x.abs().max(y.abs())).max(2e-6),
+            _ => x == y,
+        };
+        let same = a.len() == b.len()
+            && a.iter().zip(b).all(|(r, s)| {
+                r[..SAMPLED] == s[..SAMPLED]
+                    && r[SAMPLED..]
+                        .iter()
+                        .zip(&s[SAMPLED..])
+                        .all(|(x, y)| close(x, y))
+            });
+        if same {
+            Same::SameTrajectories
+        } else {
+            Same::No
+        }
+    }
+
+    fn as_str(self) -> &'static str {
+        match self {
+            Same::Exact => "exact",
+            Same::SameTrajectories => "same trajectories",
+            Same::No => "no",
+        }
+    }
+}
+
+/// One measured run.
 #[derive(Debug, Clone, Serialize)]
 struct Row {
+    /// `single-process`, `shm`, `grpc`, or `netns`.
+    run: String,
     actors: usize,
     reward_servers: usize,
+    iterations_per_s: f64,
     trajectories_per_s: f64,
     candidates_per_s: f64,
     seconds_per_iteration: f64,
-    efficiency: f64,
+    /// Iterations/s against the single process's.
+    versus_single: Option<f64>,
+    /// How the deterministic columns compare with the single process's.
+    same_metrics: Option<Same>,
+    /// Trajectories/s against `actors` times the one-actor run's (`--netns`).
+    efficiency: Option<f64>,
+    /// Mean seconds per timed iteration of each split column.
+    split: std::collections::BTreeMap<String, f64>,
+}
+
+/// What a run's `metrics.csv` says.
+struct Measured {
+    iterations_per_s: f64,
+    trajectories_per_s: f64,
+    candidates_per_s: f64,
+    seconds_per_iteration: f64,
+    split: std::collections::BTreeMap<String, f64>,
+    /// The deterministic columns' cells, row by row.
+    deterministic: Vec<Vec<String>>,
+}
+
+/// Reads the rates, the split and the deterministic cells of `run`'s `metrics.csv`.
+fn measured(run: &Path) -> anyhow::Result<Measured> {
+    let path = run.join("metrics.csv");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .context("empty metrics.csv")?
+        .split(',')
+        .collect();
+    let col = |n: &str| {
+        header
+            .iter()
+            .position(|h| *h == n)
+            .with_context(|| format!("{}: no column {n}", path.display()))
+    };
+    let cells: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    if cells.len() < 2 {
+        bail!("{}: need at least 2 iterations to time one", path.display());
+    }
+    let value = |row: &[&str], c: usize| row.get(c).and_then(|v| v.parse::<f64>().ok());
+    let (e, t, c) = (
+        col("elapsed_s")?,
+        col("trajectories")?,
+        col("candidates_scored")?,
+    );
+    let timed = &cells[1..];
+    let n = timed.len() as f64;
+    let seconds =
+        value(&cells[cells.len() - 1], e).unwrap_or(0.0) - value(&cells[0], e).unwrap_or(0.0);
+    if seconds <= 0.0 {
+        bail!(
+            "{}: no training time between the first and the last iteration",
+            path.display()
+        );
+    }
+    let sum = |c: usize| {
+        timed
+            .iter()
+            .filter_map(|r| value(r, c))
+            .fold(0.0, |a, v| a + v)
+    };
+    // A phase the run does not have (the actors' in one process) stays out of the split.
+    let mut split = std::collections::BTreeMap::new();
+    for name in SPLIT {
+        let c = col(name)?;
+        if timed.iter().any(|r| value(r, c).is_some()) {
+            split.insert(name.to_string(), sum(c) / n);
+        }
+    }
+    let deterministic_columns: Vec<usize> = DETERMINISTIC
+        .iter()
+        .map(|n| col(n))
+        .collect::<anyhow::Result<_>>()?;
+    let deterministic = cells
+        .iter()
+        .map(|r| {
+            deterministic_columns
+                .iter()
+                .map(|&i| r.get(i).copied().unwrap_or("").to_string())
+                .collect()
+        })
+        .collect();
+    Ok(Measured {
+        iterations_per_s: n / seconds,
+        trajectories_per_s: sum(t) / seconds,
+        candidates_per_s: sum(c) / seconds,
+        seconds_per_iteration: seconds / n,
+        split,
+        deterministic,
+    })
+}
+
+/// Runs `foundobj train` with `mode`'s flags into `dir/name`; its output goes to
+/// `dir/name.log`.
+fn train(
+    args: &RolloutArgs,
+    dataset: &Path,
+    dir: &Path,
+    name: &str,
+    mode: &[String],
+) -> anyhow::Result<PathBuf> {
+    let run = dir.join(name);
+    let _ = std::fs::remove_dir_all(&run);
+    let log = dir.join(format!("{name}.log"));
+    let exe = std::env::current_exe().context("locating the foundobj binary")?;
+    let mut command = Command::new(exe);
+    command
+        .args(["train", "--dataset", &dataset.to_string_lossy()])
+        .args(["--out", &run.to_string_lossy()])
+        .args(["--iterations", &args.iterations.to_string()])
+        .args(["--seed", &args.seed.to_string(), "--eval-every", "0"])
+        .args(mode);
+    if let Some(c) = &args.config {
+        command.args(["--config", &c.to_string_lossy()]);
+    }
+    if let Some(c) = args.cores {
+        command.args(["--cores", &c.to_string()]);
+    }
+    if let Some(t) = args.threads {
+        command.args(["--threads", &t.to_string()]);
+    }
+    let file =
+        std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+    let status = command
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .status()
+        .context("starting foundobj train")?;
+    if !status.success() {
+        bail!(
+            "foundobj train ({name}) failed ({status}); see {}",
+            log.display()
+        );
+    }
+    Ok(run)
+}
+
+/// The runs on this machine: the single process, then every transport × actor count.
+fn local_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<Vec<Row>> {
+    let mut rows = Vec::new();
+    let mut single: Option<Measured> = None;
+    let row = |run: &str, actors: usize, m: &Measured, single: Option<&Measured>| Row {
+        run: run.to_string(),
+        actors,
+        reward_servers: usize::from(run != "single-process"),
+        iterations_per_s: m.iterations_per_s,
+        trajectories_per_s: m.trajectories_per_s,
+        candidates_per_s: m.candidates_per_s,
+        seconds_per_iteration: m.seconds_per_iteration,
+        versus_single: single.map(|s| m.iterations_per_s / s.iterations_per_s),
+        same_metrics: single.map(|s| Same::of(&s.deterministic, &m.deterministic)),
+        efficiency: None,
+        split: m.split.clone(),
+    };
+    if !args.no_single_process {
+        eprintln!("measuring the single process …");
+        let run = train(
+            args,
+            dataset,
+            dir,
+            "single-process",
+            &["--single-process".into()],
+        )?;
+        let m = measured(&run)?;
+        rows.push(row("single-process", 1, &m, None));
+        single = Some(m);
+    }
+    for &transport in &args.transports {
+        let name = match transport {
+            Transport::Shm => "shm",
+            Transport::Grpc => "grpc",
+        };
+        for &a in &args.actors {
+            eprintln!("measuring {a} actor(s) over {name} …");
+            let mode = vec![
+                "--actors".to_string(),
+                a.to_string(),
+                "--transport".into(),
+                name.into(),
+            ];
+            let run = train(args, dataset, dir, &format!("{name}-a{a}"), &mode)?;
+            let m = measured(&run)?;
+            rows.push(row(name, a, &m, single.as_ref()));
+        }
+    }
+    Ok(rows)
 }
 
 struct Kill(Vec<Child>);
@@ -65,19 +371,20 @@ impl Drop for Kill {
     }
 }
 
-/// Runs one configuration and returns (trajectories/s, candidates/s, s/iteration).
-fn measure(
+/// Runs one configuration across the namespace hosts by hand (learner, reward servers,
+/// actors) and reads its `metrics.csv`.
+fn measure_netns(
     args: &RolloutArgs,
     dataset: &Path,
     dir: &Path,
-    topology: Option<&Topology>,
+    topology: &Topology,
     actors: usize,
     rewards: usize,
-) -> anyhow::Result<(f64, f64, f64)> {
+) -> anyhow::Result<Measured> {
     let run = dir.join(format!("a{actors}-r{rewards}"));
     let _ = std::fs::remove_dir_all(&run);
     std::fs::create_dir_all(&run)?;
-    let host_ip = |i: usize| topology.map_or("127.0.0.1".to_string(), |t| t.hosts()[i].ip.clone());
+    let host_ip = |i: usize| topology.hosts()[i].ip.clone();
     // Across namespace hosts the servers bind non-loopback addresses, which needs a token:
     // the caller's FOUNDOBJ_TOKEN, or one made for this run.
     let token = std::env::var("FOUNDOBJ_TOKEN").unwrap_or_else(|_| {
@@ -91,10 +398,7 @@ fn measure(
     });
     let command = |host: usize, program: &str| -> anyhow::Result<Command> {
         let binary = sibling(program)?;
-        let mut c = match topology {
-            Some(t) => t.command(host, &binary.to_string_lossy()),
-            None => Command::new(binary),
-        };
+        let mut c = topology.command(host, &binary.to_string_lossy());
         c.env("FOUNDOBJ_TOKEN", &token);
         Ok(c)
     };
@@ -151,7 +455,7 @@ fn measure(
                     "--id",
                     &format!("actor-{a}"),
                 ])
-                .args(["--threads", &args.threads.to_string()])
+                .args(["--threads", &args.threads.unwrap_or(1).to_string()])
                 .stdout(Stdio::null())
                 .stderr(log(&format!("actor-{a}"))?)
                 .spawn()?,
@@ -174,38 +478,98 @@ fn measure(
             run.join("learner.log").display()
         );
     }
-    let text = std::fs::read_to_string(run.join("metrics.csv"))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .context("empty metrics.csv")?
-        .split(',')
-        .collect();
-    let col = |n: &str| {
-        header
-            .iter()
-            .position(|h| *h == n)
-            .context("metrics column")
-    };
-    let (e, t, c) = (
-        col("elapsed_s")?,
-        col("trajectories")?,
-        col("candidates_scored")?,
-    );
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap_or(0.0)).collect())
-        .collect();
-    if rows.len() < 2 {
-        bail!("need at least 2 iterations to time one");
+    measured(&run)
+}
+
+/// The runs across namespace hosts: every reward-server count × actor count.
+fn netns_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<Vec<Row>> {
+    Topology::available().map_err(|e| anyhow::anyhow!("--netns: {e}"))?;
+    let max_actors = args.actors.iter().copied().max().unwrap_or(1);
+    let topology = Topology::create(
+        &format!("fb{}", std::process::id() % 100_000),
+        78,
+        2 + max_actors,
+    )?;
+    let mut rows: Vec<Row> = Vec::new();
+    for &r in &args.reward_servers {
+        for &a in &args.actors {
+            eprintln!("measuring {a} actor(s), {r} reward server(s) across namespace hosts …");
+            let m = measure_netns(args, dataset, dir, &topology, a, r)?;
+            let one = rows
+                .iter()
+                .find(|x| x.actors == 1 && x.reward_servers == r)
+                .map_or(m.trajectories_per_s, |x| x.trajectories_per_s);
+            rows.push(Row {
+                run: "netns".into(),
+                actors: a,
+                reward_servers: r,
+                iterations_per_s: m.iterations_per_s,
+                trajectories_per_s: m.trajectories_per_s,
+                candidates_per_s: m.candidates_per_s,
+                seconds_per_iteration: m.seconds_per_iteration,
+                versus_single: None,
+                same_metrics: None,
+                efficiency: Some(m.trajectories_per_s / (a as f64 * one)),
+                split: m.split,
+            });
+        }
     }
-    let seconds = rows[rows.len() - 1][e] - rows[0][e];
-    let trajectories: f64 = rows[1..].iter().map(|r| r[t]).sum();
-    let candidates: f64 = rows[1..].iter().map(|r| r[c]).sum();
-    Ok((
-        trajectories / seconds,
-        candidates / seconds,
-        seconds / (rows.len() - 1) as f64,
-    ))
+    Ok(rows)
+}
+
+/// Prints the throughput table and the split table of `rows`.
+fn print_tables(rows: &[Row], netns: bool) {
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    println!(
+        "| run | actors | reward servers | iterations/s | trajectories/s | candidates/s | s/iteration | × single process | same metrics | parallel efficiency |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    for r in rows {
+        println!(
+            "| {} | {} | {} | {:.3} | {:.1} | {:.1} | {:.3} | {} | {} | {} |",
+            r.run,
+            r.actors,
+            r.reward_servers,
+            r.iterations_per_s,
+            r.trajectories_per_s,
+            r.candidates_per_s,
+            r.seconds_per_iteration,
+            opt(r.versus_single),
+            r.same_metrics.map_or("-", Same::as_str),
+            opt(r.efficiency),
+        );
+    }
+    println!();
+    println!(
+        "Seconds per iteration by phase (means over the timed iterations; metrics.csv's columns):"
+    );
+    println!();
+    let names: Vec<&str> = SPLIT.iter().map(|c| c.trim_end_matches("_s")).collect();
+    println!("| run | actors | {} |", names.join(" | "));
+    println!("|---|---:|{}", "---:|".repeat(names.len()));
+    for r in rows {
+        let cells: Vec<String> = SPLIT
+            .iter()
+            .map(|c| {
+                r.split
+                    .get(*c)
+                    .map_or("-".to_string(), |v| format!("{v:.3}"))
+            })
+            .collect();
+        println!("| {} | {} | {} |", r.run, r.actors, cells.join(" | "));
+    }
+    println!(
+        "({}; {} cores on this machine. plan … update: the learner; rollout_policy, \
+         rollout_reward: the rollouts' policy forwards and reward round trips (summed over \
+         tasks, in one process run by the learner, in a run by the actors in parallel); \
+         actor_*: the actors' scene rebuilds, task waits and submissions, summed over tasks)",
+        if netns {
+            "across network-namespace hosts"
+        } else {
+            "on this machine"
+        },
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
 }
 
 /// Runs the benchmark.
@@ -215,69 +579,25 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(crate::commands::train::DEFAULT_DATASET));
     if !dataset.join("dataset.toml").is_file() {
-        bail!(
-            "{} is not a dataset (make one with `foundobj synth scenes`)",
-            dataset.display()
-        );
+        if args.dataset.is_none() {
+            crate::commands::train::synthesise_builtin(&dataset)?;
+        } else {
+            bail!(
+                "{} is not a dataset (make one with `foundobj synth scenes`)",
+                dataset.display()
+            );
+        }
     }
     let dataset = dataset.canonicalize()?;
     let tmp = tempfile_dir()?;
     let dir = args.out.clone().unwrap_or_else(|| tmp.clone());
     std::fs::create_dir_all(&dir)?;
-    let max_actors = args.actors.iter().copied().max().unwrap_or(1);
-    let topology = if args.netns {
-        Topology::available().map_err(|e| anyhow::anyhow!("--netns: {e}"))?;
-        Some(Topology::create(
-            &format!("fb{}", std::process::id() % 100_000),
-            78,
-            2 + max_actors,
-        )?)
+    let rows = if args.netns {
+        netns_rows(&args, &dataset, &dir)?
     } else {
-        None
+        local_rows(&args, &dataset, &dir)?
     };
-    let mut rows: Vec<Row> = Vec::new();
-    for &r in &args.reward_servers {
-        for &a in &args.actors {
-            eprintln!("measuring {a} actor(s), {r} reward server(s) …");
-            let (tps, cps, spi) = measure(&args, &dataset, &dir, topology.as_ref(), a, r)?;
-            let single = rows
-                .iter()
-                .find(|x| x.actors == 1 && x.reward_servers == r)
-                .map_or(tps, |x| x.trajectories_per_s);
-            rows.push(Row {
-                actors: a,
-                reward_servers: r,
-                trajectories_per_s: tps,
-                candidates_per_s: cps,
-                seconds_per_iteration: spi,
-                efficiency: tps / (a as f64 * single),
-            });
-        }
-    }
-    println!(
-        "| actors | reward servers | trajectories/s | candidates/s | s/iteration | parallel efficiency |"
-    );
-    println!("|---:|---:|---:|---:|---:|---:|");
-    for r in &rows {
-        println!(
-            "| {} | {} | {:.1} | {:.1} | {:.2} | {:.2} |",
-            r.actors,
-            r.reward_servers,
-            r.trajectories_per_s,
-            r.candidates_per_s,
-            r.seconds_per_iteration,
-            r.efficiency
-        );
-    }
-    println!(
-        "({}; {} cores on this machine)",
-        if args.netns {
-            "across network-namespace hosts"
-        } else {
-            "on loopback"
-        },
-        std::thread::available_parallelism().map_or(0, |n| n.get())
-    );
+    print_tables(&rows, args.netns);
     std::fs::write(
         dir.join("rollout.json"),
         serde_json::to_string_pretty(&rows)?,
