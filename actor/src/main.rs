@@ -35,6 +35,11 @@ struct Args {
     /// many seconds.
     #[arg(long, default_value_t = 60.0)]
     give_up_after_s: f64,
+    /// Prometheus endpoint, e.g. 127.0.0.1:9102 (serves /metrics: seconds by phase, tasks,
+    /// trajectories, refused submissions; port 0 picks one, printed as
+    /// `metrics http://ADDR/metrics`).
+    #[arg(long)]
+    metrics_addr: Option<std::net::SocketAddr>,
     /// Log format.
     #[arg(long, value_enum, default_value_t = process::LogFormat::Text)]
     log_format: process::LogFormat,
@@ -63,6 +68,7 @@ fn main() -> anyhow::Result<()> {
             dataset: args.dataset,
             id,
             threads: args.threads,
+            metrics_addr: args.metrics_addr,
             give_up_after: Duration::from_secs_f64(args.give_up_after_s.max(0.0)),
             security,
         },

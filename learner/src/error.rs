@@ -27,6 +27,9 @@ pub enum LearnerError {
     /// The async runtime of the transports could not be started.
     #[error("transport: {0}")]
     Runtime(std::io::Error),
+    /// The `/metrics` endpoint could not be made or bound.
+    #[error("metrics endpoint: {0}")]
+    Metrics(String),
     /// The transports stopped handing in task results while the run went on.
     #[error("transport: the task channel closed")]
     TasksClosed,

@@ -64,6 +64,11 @@ struct Args {
     /// Largest gRPC message received or sent, bytes.
     #[arg(long, default_value_t = 256 << 20)]
     max_message_bytes: usize,
+    /// Prometheus endpoint, e.g. 127.0.0.1:9101 (serves /metrics: the time split by phase,
+    /// trajectories, re-issued tasks, the last iteration's values; port 0 picks one, printed
+    /// as `metrics http://ADDR/metrics`).
+    #[arg(long)]
+    metrics_addr: Option<std::net::SocketAddr>,
     /// Log format.
     #[arg(long, value_enum, default_value_t = process::LogFormat::Text)]
     log_format: process::LogFormat,
@@ -125,6 +130,7 @@ fn main() -> anyhow::Result<()> {
             task_deadline: Duration::from_secs_f64(args.task_deadline_s.max(0.1)),
             actors_expected: args.actors_expected,
             io_threads: args.io_threads.max(1),
+            metrics_addr: args.metrics_addr,
             finish_grace: Duration::from_secs_f64(args.finish_grace_s.max(0.0)),
             grpc: GrpcOptions {
                 security,

@@ -1,9 +1,11 @@
 //! foundobj-process: what the process binaries (`foundobj`, `reward-server`, `learner`,
 //! `actor`) share — logging to stderr (`--log-format`), fail points, and a stop flag raised by
-//! SIGINT or SIGTERM (a second signal exits at once, after an optional last word) —,
-//! [`netns`], separate network hosts on one machine for the multi-host runs, and [`threads`],
-//! the threads of each process of a run on one machine.
+//! SIGINT or SIGTERM (a second signal exits at once, after an optional last word) —, the
+//! `/metrics` endpoint of every process ([`metrics`]), [`netns`], separate network hosts on one
+//! machine for the multi-host runs, and [`threads`], the threads of each process of a run on
+//! one machine.
 
+pub mod metrics;
 pub mod netns;
 pub mod threads;
 

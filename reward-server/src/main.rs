@@ -32,7 +32,8 @@ struct Args {
     /// FOUNDOBJ_TOKEN).
     #[arg(long, required = true)]
     listen: Vec<String>,
-    /// Prometheus endpoint, e.g. 127.0.0.1:9100 (serves /metrics).
+    /// Prometheus endpoint, e.g. 127.0.0.1:9100 (serves /metrics; port 0 picks one, printed
+    /// after the `listening` lines as `metrics http://ADDR/metrics`).
     #[arg(long)]
     metrics_addr: Option<SocketAddr>,
     /// Centre-field checkpoint (safetensors written by the centre-field trainer) for the
@@ -302,6 +303,9 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         if l.starts_with("shm://") {
             println!("listening {l}");
         }
+    }
+    if let Some(addr) = server.metrics_addr() {
+        println!("metrics http://{addr}/metrics");
     }
     stop.await;
     tracing::info!("shutting down: draining requests");

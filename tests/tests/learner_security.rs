@@ -212,6 +212,7 @@ fn a_non_loopback_bind_without_a_token_is_refused_before_anything_loads() {
         task_deadline: Duration::from_secs(1),
         actors_expected: 0,
         io_threads: 2,
+        metrics_addr: None,
         finish_grace: Duration::ZERO,
         grpc: GrpcOptions::default(),
     };

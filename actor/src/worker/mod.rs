@@ -25,6 +25,7 @@ use crate::{ActorError, Result};
 use foundobj_agent::rollout::run_task;
 use foundobj_agent::wire::{features_from_record, timing_record, trajectory_record};
 use foundobj_agent::{PrepareConfig, PreparedScene, RolloutConfig};
+use foundobj_process::metrics::Exporter;
 use foundobj_reward_client::{RemoteScorer, convert};
 use foundobj_scoring::{SceneBank, WithBanks};
 use link::LearnerLink;
@@ -58,6 +59,8 @@ pub struct WorkerOptions {
     pub id: String,
     /// libtorch threads (0 = the run's setting).
     pub threads: usize,
+    /// Where to serve `GET /metrics` (none by default).
+    pub metrics_addr: Option<std::net::SocketAddr>,
     /// Give up when the learner or the reward server cannot be reached for this long.
     pub give_up_after: Duration,
     /// Token and TLS for the learner and the reward server.
@@ -125,6 +128,8 @@ struct Session<'a> {
     link: std::cell::RefCell<LearnerLink>,
     incarnation: u64,
     scorer: RemoteScorer,
+    /// What `/metrics` serves.
+    exporter: Exporter,
 }
 
 impl Session<'_> {
@@ -162,6 +167,12 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
         .thread_name("actor-io")
         .build()
         .map_err(|e| ActorError::Unavailable(format!("tokio runtime: {e}")))?;
+    let exporter = Exporter::new("foundobj_actor").map_err(|e| ActorError::Setup(e.to_string()))?;
+    if let Some(addr) = options.metrics_addr {
+        let local = foundobj_process::metrics::spawn(runtime.handle(), addr, exporter.renderer())
+            .map_err(|e| ActorError::Setup(format!("metrics endpoint {addr}: {e}")))?;
+        println!("metrics http://{local}/metrics");
+    }
     let give_up = options.give_up_after;
     let incarnation = incarnation();
     let connect =
@@ -252,6 +263,7 @@ fn join(options: &WorkerOptions) -> Result<(Session<'_>, Worker)> {
             link,
             incarnation,
             scorer,
+            exporter,
         },
         worker,
     ))
@@ -265,6 +277,7 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
         link,
         incarnation,
         scorer,
+        exporter,
     } = session;
     let (options, incarnation) = (*options, *incarnation);
     let give_up = options.give_up_after;
@@ -387,16 +400,38 @@ fn work(session: &Session<'_>, mut worker: Worker, stop: &AtomicBool) -> Result<
         )?;
         last_submit_s = submitting.elapsed().as_secs_f64();
         idle_since = Instant::now();
+        export_task(exporter, &sampled.timing, last_submit_s);
         if ack.accepted {
             summary.tasks += 1;
             summary.trajectories += batch.trajectories.len() as u64;
+            exporter.count("tasks", 1.0);
+            exporter.count("trajectories", batch.trajectories.len() as f64);
         } else {
             summary.refused += 1;
+            exporter.count("refused", 1.0);
             tracing::warn!(task = task.task_id, reason = %ack.reason, "submission refused");
         }
     }
     tracing::info!(actor = %options.id, tasks = summary.tasks, trajectories = summary.trajectories, "actor done");
     Ok(summary)
+}
+
+/// Adds a rolled-out task's seconds by phase to the actor's `/metrics` (`submit_s`: this
+/// task's submission, just timed).
+fn export_task(exporter: &Exporter, t: &foundobj_agent::rollout::RolloutTiming, submit_s: f64) {
+    for (phase, seconds) in [
+        ("task_wait", t.task_wait_s),
+        ("prepare", t.prepare_s),
+        ("policy", t.policy_s),
+        ("reward", t.reward_s),
+        ("submit", submit_s),
+        ("score_queue", t.server.queue_s),
+        ("score_eligibility", t.server.eligibility_s),
+        ("score_center_field", t.server.center_field_s),
+        ("score_cut_cost", t.server.cut_cost_s),
+    ] {
+        exporter.add_seconds(phase, seconds);
+    }
 }
 
 /// The report of a task failure that rolling out again cannot fix: a permanent refusal by the

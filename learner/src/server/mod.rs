@@ -31,6 +31,7 @@ use serde::Serialize;
 
 use crate::error::{LearnerError, Result};
 use foundobj_core::atomic::write_atomic_bytes;
+use foundobj_process::metrics::Exporter;
 use foundobj_training::TrainingError;
 use foundobj_training::learner::PseudoEval;
 use foundobj_training::learner::{Learner, Plan, TransportStats};
@@ -58,6 +59,8 @@ pub struct ServeOptions {
     pub actors_expected: usize,
     /// tokio worker threads of the transports.
     pub io_threads: usize,
+    /// Where to serve `GET /metrics` (none by default).
+    pub metrics_addr: Option<std::net::SocketAddr>,
     /// When the run is complete, keep answering for up to this long, until every actor seen
     /// within it has been told the run is over (an actor busy with a rollout, or cut off for a
     /// while, then exits cleanly instead of retrying a learner that has gone).
@@ -234,6 +237,8 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
         .thread_name("learner-io")
         .build()
         .map_err(LearnerError::Runtime)?;
+    let exporter = foundobj_process::metrics::Exporter::new("foundobj_learner")
+        .map_err(|e| LearnerError::Metrics(e.to_string()))?;
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
     let mut servers = Vec::new();
     let mut shm_servers = Vec::new();
@@ -271,6 +276,11 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
             },
         )));
     }
+    if let Some(addr) = options.metrics_addr {
+        let local = foundobj_process::metrics::spawn(runtime.handle(), addr, exporter.renderer())
+            .map_err(|e| LearnerError::Metrics(format!("{addr}: {e}")))?;
+        println!("metrics http://{local}/metrics");
+    }
     use std::io::Write;
     let _ = std::io::stdout().flush();
 
@@ -279,7 +289,7 @@ pub fn serve(options: ServeOptions, stop: Arc<AtomicBool>) -> Result<Option<Pseu
     {
         std::thread::sleep(Duration::from_millis(100));
     }
-    let result = drive(&mut learner, &state, &rx, &stop);
+    let result = drive(&mut learner, &state, &rx, &stop, &exporter);
     // Tell the actors, wait (a completed run only) until each has heard it, then stop serving.
     state.finish();
     let finishing = Instant::now();
@@ -391,12 +401,13 @@ fn drive(
     state: &LearnerState,
     rx: &std::sync::mpsc::Receiver<Completed>,
     stop: &AtomicBool,
+    exporter: &Exporter,
 ) -> Result<Option<PseudoEval>> {
     let mut totals = Totals {
         resumed_from: learner.iteration(),
         ..Totals::default()
     };
-    let result = drive_iterations(learner, state, rx, stop, &mut totals);
+    let result = drive_iterations(learner, state, rx, stop, &mut totals, exporter);
     if let Err(e @ LearnerError::TaskFailed(_)) = &result {
         write_status_with(learner, state, "failed", Some(e.to_string()), &totals)?;
     }
@@ -410,6 +421,7 @@ fn drive_iterations(
     rx: &std::sync::mpsc::Receiver<Completed>,
     stop: &AtomicBool,
     totals: &mut Totals,
+    exporter: &Exporter,
 ) -> Result<Option<PseudoEval>> {
     publish(learner, state)?;
     let mut plans: VecDeque<Plan> = VecDeque::new();
@@ -489,11 +501,51 @@ fn drive_iterations(
         learner.optimise(plan, results, Some(stats))?;
         publish(learner, state)?;
         learner.after_iteration()?;
+        if let Some(row) = learner.metrics().rows().last() {
+            export_row(exporter, row);
+        }
         write_status(learner, state, "training", totals)?;
     }
     let evaluation = learner.conclude()?;
     write_status(learner, state, "done", totals)?;
     Ok(evaluation)
+}
+
+/// Adds a finished iteration's `metrics.csv` row to the learner's `/metrics`: its time split
+/// as phase seconds, its counts as events, its state as values.
+fn export_row(exporter: &Exporter, row: &foundobj_training::metrics::MetricsRow) {
+    for column in foundobj_process::metrics::TIME_SPLIT {
+        if let Some(v) = row.get(column) {
+            exporter.add_seconds(column.trim_end_matches("_s"), v);
+        }
+    }
+    exporter.count("iterations", 1.0);
+    for column in [
+        "trajectories",
+        "candidates_scored",
+        "pseudo_new",
+        "tasks_reissued",
+        "submissions_duplicate",
+        "submissions_rejected",
+    ] {
+        if let Some(v) = row.get(column) {
+            exporter.count(column, v);
+        }
+    }
+    for column in [
+        "iteration",
+        "elapsed_s",
+        "success_rate",
+        "mean_return",
+        "pseudo_masks",
+        "lag_mean",
+        "actors",
+        "iter_per_s",
+    ] {
+        if let Some(v) = row.get(column) {
+            exporter.set(column, v);
+        }
+    }
 }
 
 /// The shared-memory side: one `LearnerRequest` envelope per call.

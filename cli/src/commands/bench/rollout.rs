@@ -15,6 +15,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use foundobj_process::Transport;
+// The split columns of `metrics.csv`, in the order printed.
+use foundobj_process::metrics::TIME_SPLIT as SPLIT;
 use foundobj_process::netns::Topology;
 
 use crate::siblings::sibling;
@@ -61,27 +63,6 @@ pub struct RolloutArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
-
-/// The split columns of `metrics.csv`, in the order printed.
-const SPLIT: [&str; 17] = [
-    "plan_s",
-    "prepare_s",
-    "features_s",
-    "wait_s",
-    "update_s",
-    "store_s",
-    "diagnostics_s",
-    "checkpoint_s",
-    "rollout_policy_s",
-    "rollout_reward_s",
-    "score_queue_s",
-    "score_eligibility_s",
-    "score_center_field_s",
-    "score_cut_cost_s",
-    "actor_prepare_s",
-    "actor_task_wait_s",
-    "actor_submit_s",
-];
 
 /// The columns of `metrics.csv` that do not depend on timing: a run that reproduces the
 /// single process has the same values in all of them. The first [`SAMPLED`] are what the
