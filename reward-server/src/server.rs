@@ -62,7 +62,40 @@ pub struct RunningServer {
     stop: watch::Sender<bool>,
     tasks: Vec<tokio::task::JoinHandle<Result<()>>>,
     shm: Vec<ShmServer>,
+    shm_runtime: ShmRuntime,
     options: ServerOptions,
+}
+
+/// The runtime the shared-memory requests are handled on, apart from the one that serves the
+/// gRPC connections: on the shared one a same-machine actor's request waited for a worker
+/// busy with remote callers' connections (under `bench load`'s 64 gRPC clients on 2 cores,
+/// shared-memory p50 2.0 → 0.6 ms and p99 9.5 → 6.5 ms with it apart). Shut down in the
+/// background when dropped, which is allowed in async code.
+#[derive(Debug)]
+struct ShmRuntime(Option<tokio::runtime::Runtime>);
+
+impl ShmRuntime {
+    /// The runtime's handle, starting it on first use.
+    fn handle(&mut self) -> Result<tokio::runtime::Handle> {
+        if self.0.is_none() {
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(1)
+                .enable_all()
+                .thread_name("reward-shm")
+                .build()
+                .map_err(|e| Error::Internal(format!("the shared-memory runtime: {e}")))?;
+            self.0 = Some(runtime);
+        }
+        Ok(self.0.as_ref().expect("started above").handle().clone())
+    }
+}
+
+impl Drop for ShmRuntime {
+    fn drop(&mut self) {
+        if let Some(runtime) = self.0.take() {
+            runtime.shutdown_background();
+        }
+    }
 }
 
 async fn stopped(mut rx: watch::Receiver<bool>) {
@@ -91,6 +124,7 @@ impl RunningServer {
         let mut tasks = Vec::new();
         let mut grpc_addrs = Vec::new();
         let mut shm = Vec::new();
+        let mut shm_runtime = ShmRuntime(None);
         for listen in &options.listen {
             match listen {
                 Listen::Grpc(addr) => {
@@ -107,7 +141,7 @@ impl RunningServer {
                 }
                 Listen::Shm(name) => {
                     let (h, cfg, name) = (handler.clone(), options.shm.clone(), name.clone());
-                    let runtime = tokio::runtime::Handle::current();
+                    let runtime = shm_runtime.handle()?;
                     let server =
                         tokio::task::spawn_blocking(move || start_server(&name, h, runtime, cfg))
                             .await
@@ -163,6 +197,7 @@ impl RunningServer {
             stop,
             tasks,
             shm,
+            shm_runtime,
             options,
         })
     }
@@ -200,10 +235,14 @@ impl RunningServer {
         }
         let grace = self.options.drain_timeout;
         let shm = self.shm;
+        let mut shm_runtime = self.shm_runtime;
         let handler = self.handler.clone();
         tokio::task::spawn_blocking(move || -> Result<()> {
             for s in shm {
                 s.stop(grace)?;
+            }
+            if let Some(runtime) = shm_runtime.0.take() {
+                runtime.shutdown_timeout(grace);
             }
             handler.drain();
             Ok(())

@@ -18,7 +18,7 @@ fn load_test(seconds: &str) {
     common::synth_tiny(&ds, &["--scenes", "1", "--seed", "3"]);
     let out = foundobj()
         .args(["bench", "load", "--dataset", ds.to_str().unwrap()])
-        .args(["--duration-s", seconds, "--json"])
+        .args(["--duration-s", seconds, "--unloaded-s", "1", "--json"])
         .env("RUST_LOG", "warn")
         .output()
         .unwrap();
@@ -42,6 +42,13 @@ fn check(r: &Value) {
         assert!(
             v["valid_latency"]["p99_us"].as_u64().unwrap() > 0,
             "{t}: {v}"
+        );
+    }
+    // The unloaded phases measured the shared-memory clients alone.
+    for phase in ["one_client", "all_clients"] {
+        assert!(
+            r["shm_unloaded"][phase]["p99_us"].as_u64().unwrap() > 0,
+            "{phase}: {r:#}"
         );
     }
     // Every kind was sent and got its status.

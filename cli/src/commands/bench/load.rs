@@ -15,6 +15,7 @@ use anyhow::{Context, bail};
 use foundobj_core::dataset::Dataset;
 use foundobj_proto::v1 as pb;
 use foundobj_reward_client::client::RewardClient;
+use foundobj_reward_client::shm::ShmClient;
 use foundobj_scoring::RewardRule;
 use foundobj_security::{ClientSecurity, Token};
 use pb::reward_request::Call;
@@ -63,6 +64,10 @@ pub struct LoadArgs {
     /// Seed of the request mix.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Seconds of each unloaded phase before the load: one shared-memory client alone, then
+    /// all of them alone (their p99 is what the mixed load's is compared with; 0 skips them).
+    #[arg(long, default_value_t = 5.0)]
+    pub unloaded_s: f64,
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     json: bool,
@@ -219,7 +224,32 @@ impl Workload {
     }
 }
 
-/// One client: requests back to back until the end of the run.
+/// A shared-memory client: requests back to back until the end of the run, each a blocking
+/// call from this client's own thread, as an actor makes them. (Awaiting them on the runtime
+/// that drives the 64 gRPC clients measured that runtime's queue: a shared-memory answer
+/// waited for a worker to poll its task, and p99 read 40 times the unloaded one.)
+fn shm_client(work: Arc<Workload>, client: Arc<Mutex<ShmClient>>, seed: u64) -> Vec<Sample> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut samples = Vec::new();
+    let client = client.lock().unwrap_or_else(|e| e.into_inner());
+    while Instant::now() < work.end && samples.len() < work.per_client {
+        let kind = work.pick(&mut rng, false);
+        let request = pb::RewardRequest {
+            call: Some(work.call(kind, &mut rng)),
+        };
+        let start = Instant::now();
+        let result = client.call(&request);
+        let micros = start.elapsed().as_micros() as u64;
+        let code = match result {
+            Ok(_) => Code::Ok,
+            Err(e) => e.code(),
+        };
+        samples.push(Sample { kind, code, micros });
+    }
+    samples
+}
+
+/// A gRPC client: requests back to back until the end of the run.
 async fn client(
     work: Arc<Workload>,
     mut good: RewardClient,
@@ -433,6 +463,46 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
     let report = runtime.block_on(async {
         let grpc = server.grpc.clone();
         let clients = connect_clients(&args, &grpc, &shm_name, &token).await?;
+        // The unloaded phases: one shared-memory client, then all of them, with no gRPC load.
+        let shm: Vec<Arc<Mutex<ShmClient>>> = clients
+            .iter()
+            .filter_map(|(c, _, _)| match c {
+                RewardClient::Shm(s) => Some(s.clone()),
+                RewardClient::Grpc(_) => None,
+            })
+            .collect();
+        let alone = |n: usize| {
+            let work = Arc::new(Workload {
+                scene: scene_id.clone(),
+                num_superpoints,
+                candidates: candidates.clone(),
+                invalid: args.invalid_percent / 100.0,
+                oversized_len: args.max_message_bytes + 1024,
+                end: Instant::now() + Duration::from_secs_f64(args.unloaded_s),
+                per_client: usize::MAX,
+            });
+            let threads: Vec<_> = shm
+                .iter()
+                .take(n)
+                .enumerate()
+                .map(|(i, c)| {
+                    let (work, c) = (work.clone(), c.clone());
+                    let seed = args.seed.wrapping_mul(1000).wrapping_add(500 + i as u64);
+                    std::thread::spawn(move || shm_client(work, c, seed))
+                })
+                .collect();
+            let samples: Vec<Sample> = threads
+                .into_iter()
+                .flat_map(|t| t.join().unwrap_or_default())
+                .collect();
+            let valid: Vec<&Sample> = samples.iter().filter(|s| s.kind.valid()).collect();
+            latency(&valid)
+        };
+        let unloaded = if args.unloaded_s > 0.0 && !shm.is_empty() {
+            serde_json::json!({ "one_client": alone(1), "all_clients": alone(shm.len()) })
+        } else {
+            serde_json::json!(null)
+        };
         let (rss_before, _) = memory_kib(pid);
         let start = Instant::now();
         let duration = Duration::from_secs_f64(args.duration_s);
@@ -465,19 +535,30 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
                 }
             })
         };
-        let tasks: Vec<_> = clients
-            .into_iter()
-            .enumerate()
-            .map(|(i, (good, bad, transport))| {
-                let work = work.clone();
-                let seed = args.seed.wrapping_mul(1000).wrapping_add(i as u64);
-                tokio::spawn(async move { (transport, client(work, good, bad, seed).await) })
-            })
-            .collect();
+        let mut tasks = Vec::new();
+        let mut threads = Vec::new();
+        for (i, (good, bad, transport)) in clients.into_iter().enumerate() {
+            let work = work.clone();
+            let seed = args.seed.wrapping_mul(1000).wrapping_add(i as u64);
+            match good {
+                RewardClient::Shm(shm) => {
+                    threads.push(std::thread::spawn(move || shm_client(work, shm, seed)));
+                }
+                good => tasks.push(tokio::spawn(async move {
+                    (transport, client(work, good, bad, seed).await)
+                })),
+            }
+        }
         let mut by_transport: BTreeMap<&str, Vec<Sample>> = BTreeMap::new();
         for t in tasks {
             let (transport, samples) = t.await?;
             by_transport.entry(transport).or_default().extend(samples);
+        }
+        for t in threads {
+            let samples = tokio::task::spawn_blocking(move || t.join())
+                .await?
+                .map_err(|_| anyhow::anyhow!("a shared-memory client panicked"))?;
+            by_transport.entry("shm").or_default().extend(samples);
         }
         let wall = start.elapsed().as_secs_f64();
         done.store(true, std::sync::atomic::Ordering::Release);
@@ -489,6 +570,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             .clone();
         anyhow::Ok(summarise(
             &args,
+            unloaded,
             &by_transport,
             wall,
             rss_before,
@@ -521,6 +603,7 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
 
 fn summarise(
     args: &LoadArgs,
+    unloaded: serde_json::Value,
     by_transport: &BTreeMap<&str, Vec<Sample>>,
     wall: f64,
     rss_before: u64,
@@ -601,6 +684,7 @@ fn summarise(
         "requests": total,
         "requests_per_s": total as f64 / wall,
         "transports": transports,
+        "shm_unloaded": unloaded,
         "kinds": kinds,
         "errors_by_code": errors_by_code,
         "valid_failed": valid_failed,
@@ -644,6 +728,20 @@ fn print_tables(r: &serde_json::Value) {
                 v["invalid_latency"]["p50_us"]
             );
         }
+    }
+    let p99 = |v: &serde_json::Value| v["p99_us"].as_f64();
+    if let (Some(one), Some(all), Some(loaded)) = (
+        p99(&r["shm_unloaded"]["one_client"]),
+        p99(&r["shm_unloaded"]["all_clients"]),
+        p99(&r["transports"]["shm"]["valid_latency"]),
+    ) {
+        println!(
+            "shm p99 unloaded: {one:.0} µs (1 client alone), {all:.0} µs ({} clients alone); \
+             under the load {loaded:.0} µs = {:.1}× and {:.1}×",
+            r["shm_clients"],
+            loaded / one.max(1.0),
+            loaded / all.max(1.0)
+        );
     }
     println!("kind                     expected          count  as_expected  other");
     if let Some(k) = r["kinds"].as_object() {
