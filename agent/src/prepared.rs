@@ -69,10 +69,17 @@ pub struct PreparedScene {
     pub possible: Vec<bool>,
     /// Contact neighbours of every superpoint, restricted to possible superpoints.
     pub possible_neighbours: Csr,
-    /// Backbone input rows: `INPUT_CHANNELS` floats per kept voxel.
-    voxel_features: Vec<f32>,
+    /// What the backbone reads (`None` for a scene prepared for rollouts only).
+    backbone: Option<BackboneVoxels>,
+}
+
+/// The backbone's share of a prepared scene.
+#[derive(Debug, Clone)]
+struct BackboneVoxels {
+    /// Input rows: `INPUT_CHANNELS` floats per kept voxel.
+    features: Vec<f32>,
     /// Superpoint of every kept voxel.
-    voxel_superpoint: Vec<i64>,
+    superpoint: Vec<i64>,
     /// Directed contact edges (src, dst) over all superpoints, both directions.
     edges: (Vec<i64>, Vec<i64>),
 }
@@ -80,6 +87,18 @@ pub struct PreparedScene {
 impl PreparedScene {
     /// Prepares `scene` with the augmentation and voxel subsample drawn from `seed`.
     pub fn new(scene: &Scene, seed: u64, config: &PrepareConfig) -> Result<Self> {
+        Self::build(scene, seed, config, true)
+    }
+
+    /// [`PreparedScene::new`] without the backbone's input (its voxel features and edges):
+    /// what a rollout reads, the same superpoint statistics and graph, for an actor whose
+    /// features come with the task. The backbone's draws use a stream of their own, so
+    /// nothing here differs from the full preparation.
+    pub fn for_rollout(scene: &Scene, seed: u64, config: &PrepareConfig) -> Result<Self> {
+        Self::build(scene, seed, config, false)
+    }
+
+    fn build(scene: &Scene, seed: u64, config: &PrepareConfig, backbone: bool) -> Result<Self> {
         let k = scene.num_superpoints();
         if scene.xyz.is_empty() || k == 0 {
             return Err(AgentError::Scene(format!(
@@ -150,53 +169,17 @@ impl PreparedScene {
             })
             .collect();
         let possible_neighbours = Csr::from_rows(&rows);
-        let mut pairs: Vec<(i64, i64)> = Vec::new();
-        for i in 0..k {
-            for &j in scene.neighbours.row(i) {
-                if j as usize != i {
-                    pairs.push((j as i64, i as i64));
-                    pairs.push((i as i64, j as i64));
-                }
-            }
-        }
-        pairs.sort_unstable();
-        pairs.dedup();
-        let edges = pairs.into_iter().unzip();
-
-        // The backbone's voxels: per superpoint a seeded subset of at most
-        // max_voxels_per_superpoint representatives.
-        let mut by_sp: Vec<Vec<u32>> = vec![Vec::new(); k];
-        for &r in &representatives {
-            by_sp[scene.superpoint[r as usize] as usize].push(r);
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_b0ba_u64);
-        let cap = config.max_voxels_per_superpoint;
-        let mut voxel_features = Vec::new();
-        let mut voxel_superpoint = Vec::new();
-        for (s, members) in by_sp.iter().enumerate() {
-            let chosen: Vec<u32> = if cap > 0 && members.len() > cap {
-                let mut idx = sample(&mut rng, members.len(), cap).into_vec();
-                idx.sort_unstable();
-                idx.into_iter().map(|i| members[i]).collect()
-            } else {
-                members.clone()
-            };
-            for r in chosen {
-                let r = r as usize;
-                let rgb = scene.rgb[r];
-                for ((&c, &mean), &std) in
-                    rgb.iter().zip(&config.colour_mean).zip(&config.colour_std)
-                {
-                    voxel_features.push((c as f32 / 255.0 - mean) / std);
-                }
-                voxel_features.extend_from_slice(&shifted[r]);
-                voxel_features.extend_from_slice(&augmentation.apply_normal(scene.normal[r]));
-                for a in 0..3 {
-                    voxel_features.push(shifted[r][a] - sp_centroid[s][a]);
-                }
-                voxel_superpoint.push(s as i64);
-            }
-        }
+        let backbone = backbone.then(|| {
+            backbone_voxels(
+                scene,
+                seed,
+                config,
+                &augmentation,
+                &shifted,
+                &representatives,
+                &sp_centroid,
+            )
+        });
         Ok(PreparedScene {
             name: scene.name.clone(),
             seed,
@@ -206,9 +189,7 @@ impl PreparedScene {
             sp_centroid,
             possible,
             possible_neighbours,
-            voxel_features,
-            voxel_superpoint,
-            edges,
+            backbone,
         })
     }
 
@@ -251,23 +232,30 @@ impl PreparedScene {
         out
     }
 
-    /// Voxels the backbone reads.
+    /// Voxels the backbone reads (0 for a scene prepared for rollouts only).
     pub fn num_backbone_voxels(&self) -> usize {
-        self.voxel_superpoint.len()
+        self.backbone.as_ref().map_or(0, |b| b.superpoint.len())
     }
 
-    /// The backbone's input tensors on `device`.
-    pub fn backbone_input(&self, device: Device) -> BackboneInput {
-        let v = self.voxel_superpoint.len() as i64;
-        BackboneInput {
-            voxel_features: Tensor::from_slice(&self.voxel_features)
+    /// The backbone's input tensors on `device`; an error for a scene prepared with
+    /// [`PreparedScene::for_rollout`].
+    pub fn backbone_input(&self, device: Device) -> Result<BackboneInput> {
+        let b = self.backbone.as_ref().ok_or_else(|| {
+            AgentError::Scene(format!(
+                "scene {}: prepared for rollouts only, it has no backbone input",
+                self.name
+            ))
+        })?;
+        let v = b.superpoint.len() as i64;
+        Ok(BackboneInput {
+            voxel_features: Tensor::from_slice(&b.features)
                 .view([v, INPUT_CHANNELS])
                 .to_device(device),
-            voxel_superpoint: Tensor::from_slice(&self.voxel_superpoint).to_device(device),
+            voxel_superpoint: Tensor::from_slice(&b.superpoint).to_device(device),
             num_superpoints: self.num_superpoints() as i64,
-            edge_src: Tensor::from_slice(&self.edges.0).to_device(device),
-            edge_dst: Tensor::from_slice(&self.edges.1).to_device(device),
-        }
+            edge_src: Tensor::from_slice(&b.edges.0).to_device(device),
+            edge_dst: Tensor::from_slice(&b.edges.1).to_device(device),
+        })
     }
 
     /// Voxel-weighted weights `[|region|]` for the region token (REFERENCE §2.4: the mean of
@@ -285,5 +273,69 @@ impl PreparedScene {
                 }
             })
             .collect()
+    }
+}
+
+/// The backbone's voxels of a scene: per superpoint a seeded subset of at most
+/// `max_voxels_per_superpoint` representatives, their input rows, and the contact edges.
+fn backbone_voxels(
+    scene: &Scene,
+    seed: u64,
+    config: &PrepareConfig,
+    augmentation: &Augmentation,
+    shifted: &[[f32; 3]],
+    representatives: &[u32],
+    sp_centroid: &[[f32; 3]],
+) -> BackboneVoxels {
+    let k = scene.num_superpoints();
+    let mut pairs: Vec<(i64, i64)> = Vec::new();
+    for i in 0..k {
+        for &j in scene.neighbours.row(i) {
+            if j as usize != i {
+                pairs.push((j as i64, i as i64));
+                pairs.push((i as i64, j as i64));
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs.dedup();
+    let edges = pairs.into_iter().unzip();
+
+    // The backbone's voxels: per superpoint a seeded subset of at most
+    // max_voxels_per_superpoint representatives.
+    let mut by_sp: Vec<Vec<u32>> = vec![Vec::new(); k];
+    for &r in representatives {
+        by_sp[scene.superpoint[r as usize] as usize].push(r);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_b0ba_u64);
+    let cap = config.max_voxels_per_superpoint;
+    let mut voxel_features = Vec::new();
+    let mut voxel_superpoint = Vec::new();
+    for (s, members) in by_sp.iter().enumerate() {
+        let chosen: Vec<u32> = if cap > 0 && members.len() > cap {
+            let mut idx = sample(&mut rng, members.len(), cap).into_vec();
+            idx.sort_unstable();
+            idx.into_iter().map(|i| members[i]).collect()
+        } else {
+            members.clone()
+        };
+        for r in chosen {
+            let r = r as usize;
+            let rgb = scene.rgb[r];
+            for ((&c, &mean), &std) in rgb.iter().zip(&config.colour_mean).zip(&config.colour_std) {
+                voxel_features.push((c as f32 / 255.0 - mean) / std);
+            }
+            voxel_features.extend_from_slice(&shifted[r]);
+            voxel_features.extend_from_slice(&augmentation.apply_normal(scene.normal[r]));
+            for a in 0..3 {
+                voxel_features.push(shifted[r][a] - sp_centroid[s][a]);
+            }
+            voxel_superpoint.push(s as i64);
+        }
+    }
+    BackboneVoxels {
+        features: voxel_features,
+        superpoint: voxel_superpoint,
+        edges,
     }
 }

@@ -281,8 +281,20 @@ fn preparation_is_reproducible_from_the_seed() {
     let b = PreparedScene::new(&scene, 9, &config).unwrap();
     let c = PreparedScene::new(&scene, 10, &config).unwrap();
     assert_eq!(a.sp_centroid, b.sp_centroid);
-    let (ia, ib) = (a.backbone_input(Device::Cpu), b.backbone_input(Device::Cpu));
+    let (ia, ib) = (
+        a.backbone_input(Device::Cpu).unwrap(),
+        b.backbone_input(Device::Cpu).unwrap(),
+    );
     assert!(ia.voxel_features.equal(&ib.voxel_features));
+    // An actor's preparation: the same superpoint statistics and graph, no backbone input.
+    let r = PreparedScene::for_rollout(&scene, 9, &config).unwrap();
+    assert_eq!(r.sp_centroid, a.sp_centroid);
+    assert_eq!(r.sp_voxels, a.sp_voxels);
+    assert_eq!(r.possible, a.possible);
+    assert_eq!(r.possible_neighbours, a.possible_neighbours);
+    assert_eq!(r.num_backbone_voxels(), 0);
+    let e = r.backbone_input(Device::Cpu).unwrap_err().to_string();
+    assert!(e.contains("prepared for rollouts only"), "{e}");
     assert_ne!(a.sp_centroid, c.sp_centroid);
     // 100 points of 2.5 cm spacing per superpoint: sizes counted on 2 cm voxels, capped input.
     assert!(a.sp_voxels.iter().all(|&v| v > 50));

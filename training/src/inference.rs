@@ -286,8 +286,8 @@ impl Segmenter {
         let start = Instant::now();
         let prepared = PreparedScene::new(scene, options.seed, &prepare)?;
         let prepare_s = start.elapsed().as_secs_f64();
-        let features =
-            tch::no_grad(|| self.backbone.forward(&prepared.backbone_input(self.device)));
+        let input = prepared.backbone_input(self.device)?;
+        let features = tch::no_grad(|| self.backbone.forward(&input));
         let features_s = start.elapsed().as_secs_f64() - prepare_s;
         let anchors = prepared.possible_ids();
         let mut best: Option<(Sampled, Vec<Option<f64>>)> = None;

@@ -376,7 +376,7 @@ impl<'a> Learner<'a> {
         let inputs: Vec<BackboneInput> = prepared
             .iter()
             .map(|p| p.backbone_input(self.device))
-            .collect();
+            .collect::<std::result::Result<_, _>>()?;
         let prepare_s = preparing.elapsed().as_secs_f64();
         let featuring = Instant::now();
         let features: Vec<Tensor> =

@@ -548,7 +548,7 @@ impl Worker {
         }
         let preparing = Instant::now();
         let prepared =
-            PreparedScene::new(&self.scenes[id], task.augment_seed, &self.config.prepare)?;
+            PreparedScene::for_rollout(&self.scenes[id], task.augment_seed, &self.config.prepare)?;
         let prepare_s = preparing.elapsed().as_secs_f64();
         let (_, policy) = &self.policies[&task.policy_version];
         let dim = policy.config().dim as usize;
