@@ -4,12 +4,15 @@
 //! Every process left to itself starts libtorch's intra-op pool and a tokio runtime sized to
 //! the whole machine; four such processes on two cores spend much of their time preempting
 //! each other (OpenMP workers spin while they wait), and a distributed run measured about a
-//! third of the single process's speed that way. The plan gives every process one compute
-//! thread and one I/O thread, and the cores left over go where the run waits as actors grow:
-//! half to the learner (its PPO update is the one serial step of an iteration), the rest
-//! shared by the reward servers (their centre field scores every actor's candidates). Actors
-//! keep one compute thread each: their policy forwards are small, and more actors, not more
-//! threads per actor, is how rollouts scale.
+//! third of the single process's speed that way. The plan gives every other process one
+//! compute thread and one I/O thread, and the cores left over to the reward servers (their
+//! centre field scores every actor's candidates); actors keep one compute thread each: their
+//! policy forwards are small, and more actors, not more threads per actor, is how rollouts
+//! scale. The learner runs libtorch on every core, as the single process does: libtorch's
+//! reductions depend on the thread count, and with the same count a run reproduces the single
+//! process's losses bit for bit. Its pool sleeps between the updates instead of spinning
+//! (`OMP_WAIT_POLICY=PASSIVE`, [`ThreadPlan::WAIT_POLICY`], set for every process of the
+//! run), so the cores it does not use are the others'.
 
 /// The threads of one process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,15 +44,14 @@ impl ThreadPlan {
         let reward_servers = reward_servers.max(1);
         let processes = 1 + reward_servers + actors;
         let spare = cores.saturating_sub(processes);
-        let learner_extra = spare.div_ceil(2);
-        let reward_extra = (spare - learner_extra) / reward_servers;
+        let reward_extra = spare / 2 / reward_servers;
         // An I/O thread more where many callers meet: the learner and the reward servers of
         // a run with more than a few actors, when there are cores for it.
         let busy_io = if actors > 4 && spare > 0 { 2 } else { 1 };
         ThreadPlan {
             cores,
             learner: ProcessThreads {
-                compute: 1 + learner_extra,
+                compute: cores,
                 io: busy_io,
             },
             reward_server: ProcessThreads {
@@ -59,6 +61,11 @@ impl ThreadPlan {
             actor: ProcessThreads { compute: 1, io: 1 },
         }
     }
+
+    /// The OpenMP wait policy every process of a planned run gets (unless the environment
+    /// sets one): idle libtorch workers sleep instead of spinning on cores other processes
+    /// need.
+    pub const WAIT_POLICY: (&'static str, &'static str) = ("OMP_WAIT_POLICY", "PASSIVE");
 
     /// The cores of this machine (those this process may run on).
     pub fn available_cores() -> usize {
@@ -76,28 +83,27 @@ mod tests {
     }
 
     #[test]
-    fn two_cores_give_every_process_one_thread() {
+    fn two_cores_give_the_learner_both_and_every_other_process_one_thread() {
         let p = ThreadPlan::new(2, 2, 1);
-        assert_eq!(p.learner, ProcessThreads { compute: 1, io: 1 });
+        assert_eq!(p.learner, ProcessThreads { compute: 2, io: 1 });
         assert_eq!(p.reward_server, ProcessThreads { compute: 1, io: 1 });
         assert_eq!(p.actor, ProcessThreads { compute: 1, io: 1 });
     }
 
     #[test]
-    fn spare_cores_go_to_the_learner_then_the_reward_servers_and_never_past_the_machine() {
+    fn the_learner_gets_every_core_the_others_never_more_than_the_machine() {
         let p = ThreadPlan::new(16, 4, 1);
-        // 6 processes, 10 spare: 5 to the learner, 5 to the reward server.
-        assert_eq!(p.learner.compute, 6);
+        // 6 processes, 10 spare: half of them to the reward server.
+        assert_eq!(p.learner.compute, 16);
         assert_eq!(p.reward_server.compute, 6);
         assert_eq!(p.actor.compute, 1);
-        assert_eq!(total(&p, 4, 1), 16);
         for cores in 1..40 {
             for actors in 1..10 {
                 for rewards in 1..4 {
                     let p = ThreadPlan::new(cores, actors, rewards);
                     let processes = 1 + actors + rewards;
-                    assert!(total(&p, actors, rewards) <= cores.max(processes));
-                    assert!(p.learner.compute >= p.reward_server.compute);
+                    assert_eq!(p.learner.compute, cores);
+                    assert!(total(&p, actors, rewards) - p.learner.compute <= cores.max(processes));
                 }
             }
         }

@@ -153,6 +153,10 @@ impl Proc {
             .with_context(|| format!("opening {}", self.log.display()))?;
         let supervisor = std::process::id();
         let mut command = Command::new(&self.command[0]);
+        let (policy, value) = ThreadPlan::WAIT_POLICY;
+        if std::env::var_os(policy).is_none() {
+            command.env(policy, value);
+        }
         command
             .args(&self.command[1..])
             .stdin(Stdio::null())
