@@ -98,6 +98,46 @@ impl PreparedScene {
         Self::build(scene, seed, config, false)
     }
 
+    /// [`PreparedScene::for_rollout`] from the superpoint statistics the learner's
+    /// preparation measured (voxels per superpoint and their mean positions, as a task brings
+    /// them): the augmented voxel grid is not rebuilt, and the result is the same.
+    pub fn from_stats(
+        scene: &Scene,
+        seed: u64,
+        config: &PrepareConfig,
+        sp_voxels: Vec<u32>,
+        sp_centroid: Vec<[f32; 3]>,
+    ) -> Result<Self> {
+        let k = scene.num_superpoints();
+        if sp_voxels.len() != k || sp_centroid.len() != k {
+            return Err(AgentError::Scene(format!(
+                "scene {}: statistics of {} / {} superpoints for a scene of {k}",
+                scene.name,
+                sp_voxels.len(),
+                sp_centroid.len()
+            )));
+        }
+        if sp_centroid.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(AgentError::Scene(format!(
+                "scene {}: a superpoint centroid is not finite",
+                scene.name
+            )));
+        }
+        let (sp_height, possible, possible_neighbours) =
+            superpoint_graph(scene, config, &sp_voxels, &sp_centroid);
+        Ok(PreparedScene {
+            name: scene.name.clone(),
+            seed,
+            augmentation: Augmentation::from_seed(seed, &config.augment),
+            sp_voxels,
+            sp_height,
+            sp_centroid,
+            possible,
+            possible_neighbours,
+            backbone: None,
+        })
+    }
+
     fn build(scene: &Scene, seed: u64, config: &PrepareConfig, backbone: bool) -> Result<Self> {
         let k = scene.num_superpoints();
         if scene.xyz.is_empty() || k == 0 {
@@ -146,29 +186,8 @@ impl PreparedScene {
             .zip(&sp_voxels)
             .map(|(s, &n)| std::array::from_fn(|a| (s[a] / n.max(1) as f64) as f32))
             .collect();
-        let sp_height: Vec<f32> = sp_centroid.iter().map(|c| c[2]).collect();
-        let stats = SuperpointStats {
-            voxel: config.voxel,
-            voxels: sp_voxels.clone(),
-            height: sp_height.clone(),
-            representatives: representatives.clone(),
-        };
-        let possible = stats.possible(&config.filter);
-        let rows: Vec<Vec<u32>> = (0..k)
-            .map(|i| {
-                let mut row: Vec<u32> = scene
-                    .neighbours
-                    .row(i)
-                    .iter()
-                    .copied()
-                    .filter(|&j| j as usize != i && possible[j as usize])
-                    .collect();
-                row.sort_unstable();
-                row.dedup();
-                row
-            })
-            .collect();
-        let possible_neighbours = Csr::from_rows(&rows);
+        let (sp_height, possible, possible_neighbours) =
+            superpoint_graph(scene, config, &sp_voxels, &sp_centroid);
         let backbone = backbone.then(|| {
             backbone_voxels(
                 scene,
@@ -274,6 +293,40 @@ impl PreparedScene {
             })
             .collect()
     }
+}
+
+/// Heights, the possible filter and the possible superpoints' contact graph from the
+/// superpoint statistics.
+fn superpoint_graph(
+    scene: &Scene,
+    config: &PrepareConfig,
+    sp_voxels: &[u32],
+    sp_centroid: &[[f32; 3]],
+) -> (Vec<f32>, Vec<bool>, Csr) {
+    let sp_height: Vec<f32> = sp_centroid.iter().map(|c| c[2]).collect();
+    // The filter reads the sizes and heights only.
+    let stats = SuperpointStats {
+        voxel: config.voxel,
+        voxels: sp_voxels.to_vec(),
+        height: sp_height.clone(),
+        representatives: Vec::new(),
+    };
+    let possible = stats.possible(&config.filter);
+    let rows: Vec<Vec<u32>> = (0..sp_voxels.len())
+        .map(|i| {
+            let mut row: Vec<u32> = scene
+                .neighbours
+                .row(i)
+                .iter()
+                .copied()
+                .filter(|&j| j as usize != i && possible[j as usize])
+                .collect();
+            row.sort_unstable();
+            row.dedup();
+            row
+        })
+        .collect();
+    (sp_height, possible, Csr::from_rows(&rows))
 }
 
 /// The backbone's voxels of a scene: per superpoint a seeded subset of at most

@@ -295,6 +295,23 @@ fn preparation_is_reproducible_from_the_seed() {
     assert_eq!(r.num_backbone_voxels(), 0);
     let e = r.backbone_input(Device::Cpu).unwrap_err().to_string();
     assert!(e.contains("prepared for rollouts only"), "{e}");
+    // From the statistics a task brings: the same again, and a mismatch named.
+    let t = PreparedScene::from_stats(
+        &scene,
+        9,
+        &config,
+        a.sp_voxels.clone(),
+        a.sp_centroid.clone(),
+    )
+    .unwrap();
+    assert_eq!(t.sp_height, a.sp_height);
+    assert_eq!(t.possible, a.possible);
+    assert_eq!(t.possible_neighbours, a.possible_neighbours);
+    assert_eq!(t.augmentation, a.augmentation);
+    let e = PreparedScene::from_stats(&scene, 9, &config, vec![1; 3], a.sp_centroid.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("statistics of 3"), "{e}");
     assert_ne!(a.sp_centroid, c.sp_centroid);
     // 100 points of 2.5 cm spacing per superpoint: sizes counted on 2 cm voxels, capped input.
     assert!(a.sp_voxels.iter().all(|&v| v > 50));

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use foundobj_core::Scene;
 use foundobj_core::dataset::Dataset;
 use foundobj_models::policy::{PolicyConfig, PolicyNet};
-use foundobj_proto::arrays::u32_values;
+use foundobj_proto::arrays::{f32_values, u32_values};
 use foundobj_proto::v1 as pb;
 use foundobj_reward_client::pool::RewardPool;
 use serde::Deserialize;
@@ -528,6 +528,29 @@ impl Worker {
         Ok(())
     }
 
+    /// The task's prepared scene: from the superpoint statistics it brings, or rebuilt from
+    /// the augmentation seed when it brings none.
+    fn prepare(&self, task: &pb::RolloutTask) -> Result<PreparedScene> {
+        let scene = &self.scenes[&task.scene_id];
+        let config = &self.config.prepare;
+        if task.sp_voxels.is_empty() && task.sp_centroids.is_empty() {
+            return Ok(PreparedScene::for_rollout(
+                scene,
+                task.augment_seed,
+                config,
+            )?);
+        }
+        let bad = |what: &str| ActorError::Task(format!("task {}: ragged {what}", task.task_id));
+        let voxels = u32_values(&task.sp_voxels).ok_or_else(|| bad("superpoint voxels"))?;
+        let flat = f32_values(&task.sp_centroids).ok_or_else(|| bad("superpoint centroids"))?;
+        if flat.len() % 3 != 0 {
+            return Err(bad("superpoint centroids"));
+        }
+        let centroids = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        PreparedScene::from_stats(scene, task.augment_seed, config, voxels, centroids)
+            .map_err(|e| ActorError::Task(format!("task {}: {e}", task.task_id)))
+    }
+
     fn roll_out(
         &mut self,
         task: &pb::RolloutTask,
@@ -547,8 +570,7 @@ impl Worker {
             self.scenes.insert(id.clone(), scene);
         }
         let preparing = Instant::now();
-        let prepared =
-            PreparedScene::for_rollout(&self.scenes[id], task.augment_seed, &self.config.prepare)?;
+        let prepared = self.prepare(task)?;
         let prepare_s = preparing.elapsed().as_secs_f64();
         let (_, policy) = &self.policies[&task.policy_version];
         let dim = policy.config().dim as usize;

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 use foundobj_agent::rollout::Sampled;
 use foundobj_agent::wire::features_record;
 use foundobj_core::dataset::Dataset;
-use foundobj_proto::arrays::u32_bytes;
+use foundobj_proto::arrays::{f32_bytes, u32_bytes};
 use foundobj_proto::v1 as pb;
 use foundobj_reward_client::convert;
 use foundobj_security::ServerSecurity;
@@ -165,7 +165,7 @@ pub async fn serve_grpc(
 fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
     let mut book = state.book.lock().unwrap_or_else(|e| e.into_inner());
     for (i, task) in plan.tasks.iter().enumerate() {
-        let (_, features) = plan.task_scene(i);
+        let (prepared, features) = plan.task_scene(i);
         let message = pb::RolloutTask {
             task_id: 0,
             scene_id: task.scene_id.clone(),
@@ -178,6 +178,8 @@ fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
             iteration: plan.iteration,
             deadline_ms: 0,
             bank: task.bank.as_ref().map(convert::scene_bank),
+            sp_voxels: u32_bytes(prepared.sp_voxels.iter().copied()).into(),
+            sp_centroids: f32_bytes(prepared.sp_centroid.iter().flatten().copied()).into(),
         };
         book.add(message, i, plan.record_limits(i, config));
     }

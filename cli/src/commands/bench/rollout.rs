@@ -43,6 +43,10 @@ pub struct RolloutArgs {
     /// Iterations per run (the first is not timed).
     #[arg(long, default_value_t = 12)]
     pub iterations: u64,
+    /// Rounds of runs on this machine: each configuration once per round; the table gives
+    /// each one's median run.
+    #[arg(long, default_value_t = 1)]
+    pub repeats: usize,
     /// Seed of every run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -91,7 +95,7 @@ const DETERMINISTIC: [&str; 16] = [
 const SAMPLED: usize = 10;
 
 /// How a run's deterministic columns compare with the single process's.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "kebab-case")]
 enum Same {
     /// Every cell equal.
@@ -146,6 +150,8 @@ struct Row {
     actors: usize,
     reward_servers: usize,
     iterations_per_s: f64,
+    /// Iterations/s of every run of the configuration (the row is the median one).
+    iterations_per_s_runs: Vec<f64>,
     trajectories_per_s: f64,
     candidates_per_s: f64,
     seconds_per_iteration: f64,
@@ -290,35 +296,15 @@ fn train(
     Ok(run)
 }
 
-/// The runs on this machine: the single process, then every transport × actor count.
+/// The runs on this machine: the single process and every transport × actor count, in
+/// `--repeats` rounds (each configuration once per round, so that a faster or slower spell of
+/// a shared machine falls on all of them alike); each configuration's row is its median run
+/// by iterations/s.
 fn local_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<Vec<Row>> {
-    let mut rows = Vec::new();
-    let mut single: Option<Measured> = None;
-    let row = |run: &str, actors: usize, m: &Measured, single: Option<&Measured>| Row {
-        run: run.to_string(),
-        actors,
-        reward_servers: usize::from(run != "single-process"),
-        iterations_per_s: m.iterations_per_s,
-        trajectories_per_s: m.trajectories_per_s,
-        candidates_per_s: m.candidates_per_s,
-        seconds_per_iteration: m.seconds_per_iteration,
-        versus_single: single.map(|s| m.iterations_per_s / s.iterations_per_s),
-        same_metrics: single.map(|s| Same::of(&s.deterministic, &m.deterministic)),
-        efficiency: None,
-        split: m.split.clone(),
-    };
+    // (run, actors, flags of foundobj train).
+    let mut configs: Vec<(&str, usize, Vec<String>)> = Vec::new();
     if !args.no_single_process {
-        eprintln!("measuring the single process …");
-        let run = train(
-            args,
-            dataset,
-            dir,
-            "single-process",
-            &["--single-process".into()],
-        )?;
-        let m = measured(&run)?;
-        rows.push(row("single-process", 1, &m, None));
-        single = Some(m);
+        configs.push(("single-process", 1, vec!["--single-process".into()]));
     }
     for &transport in &args.transports {
         let name = match transport {
@@ -326,17 +312,71 @@ fn local_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<
             Transport::Grpc => "grpc",
         };
         for &a in &args.actors {
-            eprintln!("measuring {a} actor(s) over {name} …");
-            let mode = vec![
+            let flags = vec![
                 "--actors".to_string(),
                 a.to_string(),
                 "--transport".into(),
                 name.into(),
             ];
-            let run = train(args, dataset, dir, &format!("{name}-a{a}"), &mode)?;
-            let m = measured(&run)?;
-            rows.push(row(name, a, &m, single.as_ref()));
+            configs.push((name, a, flags));
         }
+    }
+    let repeats = args.repeats.max(1);
+    let mut runs: Vec<Vec<Measured>> = configs.iter().map(|_| Vec::new()).collect();
+    for round in 0..repeats {
+        for (i, (run, actors, flags)) in configs.iter().enumerate() {
+            eprintln!(
+                "round {}/{repeats}: {run}{} …",
+                round + 1,
+                if *run == "single-process" {
+                    String::new()
+                } else {
+                    format!(", {actors} actor(s)")
+                }
+            );
+            let mut name = match *run {
+                "single-process" => run.to_string(),
+                _ => format!("{run}-a{actors}"),
+            };
+            if repeats > 1 {
+                name.push_str(&format!("-r{}", round + 1));
+            }
+            let folder = train(args, dataset, dir, &name, flags)?;
+            runs[i].push(measured(&folder)?);
+        }
+    }
+    let median = |ms: &[Measured]| -> usize {
+        let mut order: Vec<usize> = (0..ms.len()).collect();
+        order.sort_by(|&x, &y| ms[x].iterations_per_s.total_cmp(&ms[y].iterations_per_s));
+        order[(order.len() - 1) / 2]
+    };
+    let single = (!args.no_single_process).then(|| &runs[0]);
+    let mut rows = Vec::new();
+    for ((run, actors, _), ms) in configs.iter().zip(&runs) {
+        let m = &ms[median(ms)];
+        let versus = |s: &[Measured]| m.iterations_per_s / s[median(s)].iterations_per_s;
+        // Every run against the single process's first: the weakest agreement counts.
+        let same = |s: &[Measured]| {
+            ms.iter()
+                .map(|r| Same::of(&s[0].deterministic, &r.deterministic))
+                .max()
+                .unwrap_or(Same::Exact)
+        };
+        let is_single = *run == "single-process";
+        rows.push(Row {
+            run: run.to_string(),
+            actors: *actors,
+            reward_servers: usize::from(!is_single),
+            iterations_per_s: m.iterations_per_s,
+            iterations_per_s_runs: ms.iter().map(|r| r.iterations_per_s).collect(),
+            trajectories_per_s: m.trajectories_per_s,
+            candidates_per_s: m.candidates_per_s,
+            seconds_per_iteration: m.seconds_per_iteration,
+            versus_single: single.filter(|_| !is_single).map(|s| versus(s)),
+            same_metrics: single.filter(|_| !is_single).map(|s| same(s)),
+            efficiency: None,
+            split: m.split.clone(),
+        });
     }
     Ok(rows)
 }
@@ -485,6 +525,7 @@ fn netns_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<
                 actors: a,
                 reward_servers: r,
                 iterations_per_s: m.iterations_per_s,
+                iterations_per_s_runs: vec![m.iterations_per_s],
                 trajectories_per_s: m.trajectories_per_s,
                 candidates_per_s: m.candidates_per_s,
                 seconds_per_iteration: m.seconds_per_iteration,
@@ -502,16 +543,22 @@ fn netns_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<
 fn print_tables(rows: &[Row], netns: bool) {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
     println!(
-        "| run | actors | reward servers | iterations/s | trajectories/s | candidates/s | s/iteration | × single process | same metrics | parallel efficiency |"
+        "| run | actors | reward servers | iterations/s | runs (iterations/s) | trajectories/s | candidates/s | s/iteration | × single process | same metrics | parallel efficiency |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    println!("|---|---:|---:|---:|---|---:|---:|---:|---:|---|---:|");
     for r in rows {
+        let each: Vec<String> = r
+            .iterations_per_s_runs
+            .iter()
+            .map(|v| format!("{v:.3}"))
+            .collect();
         println!(
-            "| {} | {} | {} | {:.3} | {:.1} | {:.1} | {:.3} | {} | {} | {} |",
+            "| {} | {} | {} | {:.3} | {} | {:.1} | {:.1} | {:.3} | {} | {} | {} |",
             r.run,
             r.actors,
             r.reward_servers,
             r.iterations_per_s,
+            each.join(" "),
             r.trajectories_per_s,
             r.candidates_per_s,
             r.seconds_per_iteration,
