@@ -350,6 +350,28 @@ pub fn scene_from_data(
     Ok(scene)
 }
 
+/// A request's phases as its timing message.
+pub fn score_timing(p: &ScorePhases) -> pb::ScoreTiming {
+    pb::ScoreTiming {
+        queue_s: p.queue_s,
+        eligibility_s: p.eligibility_s,
+        center_field_s: p.center_field_s,
+        cut_cost_s: p.cut_cost_s,
+    }
+}
+
+/// The phases a timing message reports; a value that is not a finite, non-negative number of
+/// seconds counts as 0 (timing is reported, never trusted).
+pub fn score_timing_back(t: &pb::ScoreTiming) -> ScorePhases {
+    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
+    ScorePhases {
+        queue_s: seconds(t.queue_s),
+        eligibility_s: seconds(t.eligibility_s),
+        center_field_s: seconds(t.center_field_s),
+        cut_cost_s: seconds(t.cut_cost_s),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,27 +462,5 @@ mod tests {
                 "{err}"
             );
         }
-    }
-}
-
-/// A request's phases as its timing message.
-pub fn score_timing(p: &ScorePhases) -> pb::ScoreTiming {
-    pb::ScoreTiming {
-        queue_s: p.queue_s,
-        eligibility_s: p.eligibility_s,
-        center_field_s: p.center_field_s,
-        cut_cost_s: p.cut_cost_s,
-    }
-}
-
-/// The phases a timing message reports; a value that is not a finite, non-negative number of
-/// seconds counts as 0 (timing is reported, never trusted).
-pub fn score_timing_back(t: &pb::ScoreTiming) -> ScorePhases {
-    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
-    ScorePhases {
-        queue_s: seconds(t.queue_s),
-        eligibility_s: seconds(t.eligibility_s),
-        center_field_s: seconds(t.center_field_s),
-        cut_cost_s: seconds(t.cut_cost_s),
     }
 }

@@ -568,16 +568,9 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .clone();
-        anyhow::Ok(summarise(
-            &args,
-            unloaded,
-            &by_transport,
-            wall,
-            rss_before,
-            rss_end,
-            hwm,
-            &rss,
-        ))
+        let mut report = summarise(&args, &by_transport, wall, rss_before, rss_end, hwm, &rss);
+        report["shm_unloaded"] = unloaded;
+        anyhow::Ok(report)
     })?;
     drop(server);
     let ok = report["ok"].as_bool().unwrap_or(false);
@@ -603,7 +596,6 @@ pub fn run(args: LoadArgs) -> anyhow::Result<()> {
 
 fn summarise(
     args: &LoadArgs,
-    unloaded: serde_json::Value,
     by_transport: &BTreeMap<&str, Vec<Sample>>,
     wall: f64,
     rss_before: u64,
@@ -684,7 +676,6 @@ fn summarise(
         "requests": total,
         "requests_per_s": total as f64 / wall,
         "transports": transports,
-        "shm_unloaded": unloaded,
         "kinds": kinds,
         "errors_by_code": errors_by_code,
         "valid_failed": valid_failed,

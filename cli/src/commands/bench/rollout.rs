@@ -97,7 +97,7 @@ const SAMPLED: usize = 10;
 /// How a run's deterministic columns compare with the single process's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "kebab-case")]
-enum Same {
+enum Agreement {
     /// Every cell equal.
     Exact,
     /// The trajectories, verdicts and pseudo masks equal; the losses within 1e-4 (relative,
@@ -108,10 +108,10 @@ enum Same {
     No,
 }
 
-impl Same {
-    fn of(a: &[Vec<String>], b: &[Vec<String>]) -> Same {
+impl Agreement {
+    fn of(a: &[Vec<String>], b: &[Vec<String>]) -> Agreement {
         if a == b {
-            return Same::Exact;
+            return Agreement::Exact;
         }
         let close = |x: &str, y: &str| match (x.parse::<f64>(), y.parse::<f64>()) {
             // Relative, or two units of the last digit metrics.csv prints.
@@ -127,17 +127,17 @@ impl Same {
                         .all(|(x, y)| close(x, y))
             });
         if same {
-            Same::SameTrajectories
+            Agreement::SameTrajectories
         } else {
-            Same::No
+            Agreement::No
         }
     }
 
     fn as_str(self) -> &'static str {
         match self {
-            Same::Exact => "exact",
-            Same::SameTrajectories => "same trajectories",
-            Same::No => "no",
+            Agreement::Exact => "exact",
+            Agreement::SameTrajectories => "same trajectories",
+            Agreement::No => "no",
         }
     }
 }
@@ -158,7 +158,7 @@ struct Row {
     /// Iterations/s against the single process's.
     versus_single: Option<f64>,
     /// How the deterministic columns compare with the single process's.
-    same_metrics: Option<Same>,
+    same_metrics: Option<Agreement>,
     /// Trajectories/s against `actors` times the one-actor run's (`--netns`).
     efficiency: Option<f64>,
     /// Mean seconds per timed iteration of each split column.
@@ -358,9 +358,9 @@ fn local_rows(args: &RolloutArgs, dataset: &Path, dir: &Path) -> anyhow::Result<
         // Every run against the single process's first: the weakest agreement counts.
         let same = |s: &[Measured]| {
             ms.iter()
-                .map(|r| Same::of(&s[0].deterministic, &r.deterministic))
+                .map(|r| Agreement::of(&s[0].deterministic, &r.deterministic))
                 .max()
-                .unwrap_or(Same::Exact)
+                .unwrap_or(Agreement::Exact)
         };
         let is_single = *run == "single-process";
         rows.push(Row {
@@ -563,7 +563,7 @@ fn print_tables(rows: &[Row], netns: bool) {
             r.candidates_per_s,
             r.seconds_per_iteration,
             opt(r.versus_single),
-            r.same_metrics.map_or("-", Same::as_str),
+            r.same_metrics.map_or("-", Agreement::as_str),
             opt(r.efficiency),
         );
     }
