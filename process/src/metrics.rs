@@ -12,15 +12,14 @@ use std::sync::Arc;
 
 use prometheus::{CounterVec, Encoder, GaugeVec, Opts, Registry, TextEncoder};
 
-/// The time-split columns of a run's `metrics.csv` (seconds per iteration): the learner's
-/// phases, the rollouts', the reward server's and the actors'. The learner exports them as
-/// its phases (without `_s`); `foundobj bench rollout` prints them.
-pub const TIME_SPLIT: [&str; 18] = [
+/// The time-split columns of a run's `metrics.csv` (seconds per iteration) that follow its
+/// older columns: the learner's phases, the rollouts', the reward server's and the actors'.
+/// With the older `update_s` they are the whole split ([`time_split`]).
+pub const PHASE_COLUMNS: [&str; 17] = [
     "plan_s",
     "prepare_s",
     "features_s",
     "wait_s",
-    "update_s",
     "store_s",
     "diagnostics_s",
     "checkpoint_s",
@@ -35,6 +34,17 @@ pub const TIME_SPLIT: [&str; 18] = [
     "actor_task_wait_s",
     "actor_submit_s",
 ];
+
+/// Every time-split column of `metrics.csv`, in the order `foundobj bench rollout` prints
+/// them; the learner exports them as its phases (without `_s`).
+pub fn time_split() -> impl Iterator<Item = &'static str> {
+    let (learner, rest) = PHASE_COLUMNS.split_at(4);
+    learner
+        .iter()
+        .copied()
+        .chain(["update_s"])
+        .chain(rest.iter().copied())
+}
 
 /// Renders the metrics in Prometheus' text format.
 pub type Render = Arc<dyn Fn() -> String + Send + Sync>;

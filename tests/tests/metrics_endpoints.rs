@@ -69,12 +69,7 @@ fn sample(body: &str, name: &str) -> Option<f64> {
 fn every_process_serves_its_time_split_on_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 5);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\nthreads = 1\n[train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
+    let cfg = common::small_run_config(tmp.path());
     let run = tmp.path().join("run");
     let (_reward, listening, reward_metrics) = start(
         "reward-server",

@@ -39,12 +39,7 @@ fn a_run_across_namespace_hosts_survives_a_link_flap() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\nthreads = 1\n[train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
+    let cfg = common::small_run_config(tmp.path());
     let topology = Topology::create(&format!("fo{}", std::process::id() % 100_000), 77, 4).unwrap();
     let h = topology.hosts();
     let (learner_ip, reward_ip) = (h[0].ip.clone(), h[1].ip.clone());

@@ -72,12 +72,7 @@ fn a_killed_server_leaves_nothing_after_the_next_start() {
     // A supervised shm run in which one actor is killed with SIGKILL and restarted.
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\nthreads = 1\n[train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
+    let cfg = common::small_run_config(tmp.path());
     let run = tmp.path().join("run");
     let child = train(&ds, &run, &cfg)
         .args(["--iterations", "5", "--actors", "2"])

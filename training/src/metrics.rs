@@ -5,8 +5,33 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, TrainingError};
 
-/// The columns of `metrics.csv`, in order.
-pub const COLUMNS: [&str; 68] = [
+/// The columns of `metrics.csv`, in order: the first ones, then the time split's newer
+/// columns ([`foundobj_process::metrics::PHASE_COLUMNS`]). Columns are only ever added at the
+/// end, so an earlier version's file has a prefix of them.
+pub const COLUMNS: [&str; 68] = concat(FIRST_COLUMNS, foundobj_process::metrics::PHASE_COLUMNS);
+
+/// `a` then `b` (`N` = both lengths, checked when the constant is evaluated).
+const fn concat<const A: usize, const B: usize, const N: usize>(
+    a: [&'static str; A],
+    b: [&'static str; B],
+) -> [&'static str; N] {
+    assert!(A + B == N, "metrics: the column count");
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < A {
+        out[i] = a[i];
+        i += 1;
+    }
+    let mut j = 0;
+    while j < B {
+        out[A + j] = b[j];
+        j += 1;
+    }
+    out
+}
+
+/// The columns before the time split's newer ones.
+const FIRST_COLUMNS: [&str; 51] = [
     "iteration",
     "elapsed_s",
     "scenes",
@@ -58,23 +83,6 @@ pub const COLUMNS: [&str; 68] = [
     "submissions_duplicate",
     "submissions_rejected",
     "actors",
-    "plan_s",
-    "prepare_s",
-    "features_s",
-    "wait_s",
-    "store_s",
-    "diagnostics_s",
-    "checkpoint_s",
-    "eval_s",
-    "rollout_policy_s",
-    "rollout_reward_s",
-    "score_queue_s",
-    "score_eligibility_s",
-    "score_center_field_s",
-    "score_cut_cost_s",
-    "actor_prepare_s",
-    "actor_task_wait_s",
-    "actor_submit_s",
 ];
 
 /// One row: a value (or nothing) per column of [`COLUMNS`].

@@ -516,7 +516,7 @@ fn drive_iterations(
 /// Adds a finished iteration's `metrics.csv` row to the learner's `/metrics`: its time split
 /// as phase seconds, its counts as events, its state as values.
 fn export_row(exporter: &Exporter, row: &foundobj_training::metrics::MetricsRow) {
-    for column in foundobj_process::metrics::TIME_SPLIT {
+    for column in foundobj_process::metrics::time_split() {
         if let Some(v) = row.get(column) {
             exporter.add_seconds(column.trim_end_matches("_s"), v);
         }

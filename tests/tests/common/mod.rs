@@ -43,6 +43,18 @@ trajectories = 12
 min_kept = 4
 "#;
 
+/// Writes `DIR/cfg.toml`, a small distributed-run configuration (2 scenes per batch, 12
+/// trajectories, one libtorch thread per process so that runs are exact) and returns its path.
+pub fn small_run_config(dir: &Path) -> PathBuf {
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        "[train]\nscenes_per_batch = 2\nthreads = 1\n[train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
+    )
+    .unwrap();
+    cfg
+}
+
 /// `foundobj ARGS`, whatever its exit status.
 pub fn run(args: &[&str]) -> Output {
     Command::new(bin("foundobj")).args(args).output().unwrap()

@@ -15,8 +15,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use foundobj_process::Transport;
-// The split columns of `metrics.csv`, in the order printed.
-use foundobj_process::metrics::TIME_SPLIT as SPLIT;
+use foundobj_process::metrics::time_split;
 use foundobj_process::netns::Topology;
 
 use crate::siblings::sibling;
@@ -221,7 +220,7 @@ fn measured(run: &Path) -> anyhow::Result<Measured> {
     };
     // A phase the run does not have (the actors' in one process) stays out of the split.
     let mut split = std::collections::BTreeMap::new();
-    for name in SPLIT {
+    for name in time_split() {
         let c = col(name)?;
         if timed.iter().any(|r| value(r, c).is_some()) {
             split.insert(name.to_string(), sum(c) / n);
@@ -572,15 +571,14 @@ fn print_tables(rows: &[Row], netns: bool) {
         "Seconds per iteration by phase (means over the timed iterations; metrics.csv's columns):"
     );
     println!();
-    let names: Vec<&str> = SPLIT.iter().map(|c| c.trim_end_matches("_s")).collect();
+    let names: Vec<&str> = time_split().map(|c| c.trim_end_matches("_s")).collect();
     println!("| run | actors | {} |", names.join(" | "));
     println!("|---|---:|{}", "---:|".repeat(names.len()));
     for r in rows {
-        let cells: Vec<String> = SPLIT
-            .iter()
+        let cells: Vec<String> = time_split()
             .map(|c| {
                 r.split
-                    .get(*c)
+                    .get(c)
                     .map_or("-".to_string(), |v| format!("{v:.3}"))
             })
             .collect();
