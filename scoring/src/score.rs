@@ -143,7 +143,8 @@ pub struct ScoringCore {
     geometric_cache: Mutex<HashMap<GeometricKey, GeometricEvidence>>,
     /// Candidates answered from the cache, and those the centre field ran on.
     geometric_counts: [std::sync::atomic::AtomicU64; 2],
-    /// Seconds by phase since the last [`ScoringCore::take_phases`].
+    /// Seconds by phase of the in-process scorer's calls since the last
+    /// [`ScoringCore::take_phases`].
     phases: Mutex<ScorePhases>,
 }
 
@@ -189,6 +190,17 @@ impl std::fmt::Debug for ScoringCore {
             .field("center_field", &self.center_field.is_some())
             .finish_non_exhaustive()
     }
+}
+
+/// Each candidate's brought bank from `banks` (`None`: its scene brought none).
+fn per_candidate<'a>(
+    candidates: &[Candidate],
+    banks: &'a [SceneBank],
+) -> Vec<Option<&'a StoreBank>> {
+    candidates
+        .iter()
+        .map(|c| SceneBank::find(banks, &c.scene))
+        .collect()
 }
 
 impl ScoringCore {
@@ -402,11 +414,26 @@ impl ScoringCore {
         candidates: &[Candidate],
         banks: &[SceneBank],
     ) -> Vec<Result<ScoreResult>> {
-        let per: Vec<Option<&StoreBank>> = candidates
-            .iter()
-            .map(|c| SceneBank::find(banks, &c.scene))
-            .collect();
-        self.score_banked(candidates, &per)
+        self.score_banked(candidates, &per_candidate(candidates, banks))
+    }
+
+    /// [`ScoringCore::score_with_banks`] that adds its seconds by phase to what
+    /// [`ScoringCore::take_phases`] returns: the core as the in-process [`RewardScorer`]
+    /// (a reward server takes each batch's phases from [`ScoringCore::score_banked_timed`]).
+    ///
+    /// [`RewardScorer`]: crate::RewardScorer
+    pub(crate) fn score_with_banks_recorded(
+        &self,
+        candidates: &[Candidate],
+        banks: &[SceneBank],
+    ) -> Vec<Result<ScoreResult>> {
+        let (results, phases) =
+            self.score_banked_timed(candidates, &per_candidate(candidates, banks));
+        self.phases
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .add(&phases);
+        results
     }
 
     /// [`ScoringCore::score`] with one optional brought bank per candidate (`banks[i]` for
@@ -419,8 +446,7 @@ impl ScoringCore {
         self.score_banked_timed(candidates, banks).0
     }
 
-    /// [`ScoringCore::score_banked`], and the seconds it spent by phase (also added to what
-    /// [`ScoringCore::take_phases`] returns).
+    /// [`ScoringCore::score_banked`], and the seconds it spent by phase.
     pub fn score_banked_timed(
         &self,
         candidates: &[Candidate],
@@ -464,14 +490,11 @@ impl ScoringCore {
             center_field_s,
             cut_cost_s: cut_start.elapsed().as_secs_f64(),
         };
-        self.phases
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .add(&phases);
         (results, phases)
     }
 
-    /// The seconds spent by phase since the last call (or since the core was made).
+    /// The seconds the in-process scorer ([`crate::RewardScorer`] on the core) spent by
+    /// phase since the last call (or since the core was made).
     pub fn take_phases(&self) -> ScorePhases {
         std::mem::take(&mut *self.phases.lock().unwrap_or_else(|e| e.into_inner()))
     }

@@ -183,7 +183,7 @@ impl RewardScorer for ScoringCore {
         candidates: &[Candidate],
         banks: &[SceneBank],
     ) -> Vec<Result<RewardVerdict, ScoreError>> {
-        ScoringCore::score_with_banks(self, candidates, banks)
+        self.score_with_banks_recorded(candidates, banks)
             .into_iter()
             .map(|r| r.map(|s| RewardVerdict::of(&s)).map_err(ScoreError::from))
             .collect()
