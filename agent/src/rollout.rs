@@ -169,7 +169,7 @@ pub struct RolloutTiming {
     pub policy_s: f64,
     /// Waiting for the scorer's verdicts (in a lockstep call, each task's share by candidates).
     pub reward_s: f64,
-    /// Preparing the task's scene (an actor's rebuild; the learner times its own apart).
+    /// Preparing the task's scene for the rollout (an actor; the learner times its own apart).
     pub prepare_s: f64,
     /// Waiting for the task (an actor asking the learner).
     pub task_wait_s: f64,

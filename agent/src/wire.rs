@@ -8,6 +8,7 @@ use tch::{Device, Kind, Tensor};
 use crate::{AgentError, Result};
 
 pub use foundobj_trajectory::record::{RecordLimits, trajectory_from_record, trajectory_record};
+use foundobj_trajectory::timing::{reported_seconds, score_timing, score_timing_back};
 
 /// Superpoint features `[K, d]` as little-endian f32 bytes (row-major).
 pub fn features_record(features: &Tensor) -> Vec<u8> {
@@ -55,35 +56,18 @@ pub fn timing_record(t: &crate::rollout::RolloutTiming) -> foundobj_proto::v1::R
         prepare_s: t.prepare_s,
         task_wait_s: t.task_wait_s,
         submit_s: t.submit_s,
-        server: Some(foundobj_proto::v1::ScoreTiming {
-            queue_s: t.server.queue_s,
-            eligibility_s: t.server.eligibility_s,
-            center_field_s: t.server.center_field_s,
-            cut_cost_s: t.server.cut_cost_s,
-        }),
+        server: Some(score_timing(&t.server)),
     }
 }
 
-/// The timing an actor reported; a value that is not a finite, non-negative number of
-/// seconds counts as 0 (timing is reported, never trusted with the run).
+/// The timing an actor reported, each value through [`reported_seconds`].
 pub fn timing_from_record(r: &foundobj_proto::v1::RolloutTiming) -> crate::rollout::RolloutTiming {
-    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
     crate::rollout::RolloutTiming {
-        policy_s: seconds(r.policy_s),
-        reward_s: seconds(r.reward_s),
-        prepare_s: seconds(r.prepare_s),
-        task_wait_s: seconds(r.task_wait_s),
-        submit_s: seconds(r.submit_s),
-        server: r
-            .server
-            .as_ref()
-            .map_or_else(foundobj_scoring::ScorePhases::default, |t| {
-                foundobj_scoring::ScorePhases {
-                    queue_s: seconds(t.queue_s),
-                    eligibility_s: seconds(t.eligibility_s),
-                    center_field_s: seconds(t.center_field_s),
-                    cut_cost_s: seconds(t.cut_cost_s),
-                }
-            }),
+        policy_s: reported_seconds(r.policy_s),
+        reward_s: reported_seconds(r.reward_s),
+        prepare_s: reported_seconds(r.prepare_s),
+        task_wait_s: reported_seconds(r.task_wait_s),
+        submit_s: reported_seconds(r.submit_s),
+        server: r.server.as_ref().map(score_timing_back).unwrap_or_default(),
     }
 }

@@ -85,26 +85,12 @@ fn synth_inspect_baselines_eval() {
         ap50[1]
     );
 
-    bin::ok(
-        FOUNDOBJ,
-        &[
-            "synth",
-            "scenes",
-            "--out",
-            path(&data),
-            "--scenes",
-            "1",
-            "--seed",
-            "3",
-            "--fidelity",
-            "parts",
-            "--min-points",
-            "20000",
-            "--max-points",
-            "25000",
-            "--force",
-        ],
-    );
+    // The same synthesis with one scene, over the existing folder.
+    let mut one = synth.to_vec();
+    let scenes = one.iter().position(|a| *a == "--scenes").unwrap() + 1;
+    one[scenes] = "1";
+    one.push("--force");
+    bin::ok(FOUNDOBJ, &one);
     let inspect = bin::ok(FOUNDOBJ, &["inspect", path(&data)]);
     assert!(
         !inspect.contains("scene0001_00"),

@@ -8,7 +8,8 @@ use foundobj_proto::arrays::{f32_values, u32_values};
 use foundobj_proto::v1 as pb;
 
 use crate::error::{Error, Result};
-use foundobj_scoring::{Candidate, Gate, SceneBank, SceneInfo, ScorePhases, ScoreResult};
+use foundobj_scoring::{Candidate, Gate, SceneBank, SceneInfo, ScoreResult};
+pub use foundobj_trajectory::timing::{score_timing, score_timing_back};
 
 /// A scene info message.
 pub fn scene_info(info: &SceneInfo) -> pb::SceneInfo {
@@ -348,28 +349,6 @@ pub fn scene_from_data(
     };
     scene.validate(std::path::Path::new(id))?;
     Ok(scene)
-}
-
-/// A request's phases as its timing message.
-pub fn score_timing(p: &ScorePhases) -> pb::ScoreTiming {
-    pb::ScoreTiming {
-        queue_s: p.queue_s,
-        eligibility_s: p.eligibility_s,
-        center_field_s: p.center_field_s,
-        cut_cost_s: p.cut_cost_s,
-    }
-}
-
-/// The phases a timing message reports; a value that is not a finite, non-negative number of
-/// seconds counts as 0 (timing is reported, never trusted).
-pub fn score_timing_back(t: &pb::ScoreTiming) -> ScorePhases {
-    let seconds = |v: f64| if v.is_finite() && v >= 0.0 { v } else { 0.0 };
-    ScorePhases {
-        queue_s: seconds(t.queue_s),
-        eligibility_s: seconds(t.eligibility_s),
-        center_field_s: seconds(t.center_field_s),
-        cut_cost_s: seconds(t.cut_cost_s),
-    }
 }
 
 #[cfg(test)]
