@@ -22,7 +22,7 @@ fn save(
     let summary = serde_json::json!({
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "seed": args.seed,
-        "step": tr.step,
+        "step": tr.step(),
         "data": args.data,
         "init_from": args.init_from,
         "config": tr.net.config(),
@@ -121,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .values()
             .map(|t| t.numel())
             .sum::<usize>(),
-        tr.step
+        tr.step()
     );
     let bar = ProgressBar::new(args.steps).with_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed} eta {eta} {msg}")
@@ -129,31 +129,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     bar.set_prefix("train-center-field");
-    bar.set_position(tr.step);
+    bar.set_position(tr.step());
     let start = std::time::Instant::now();
     let mut last = None;
-    while tr.step < args.steps {
-        let (batch, mut rng) = samples.batch(args.seed, tr.step, args.batch_size)?;
+    while tr.step() < args.steps {
+        let (batch, mut rng) = samples.batch(args.seed, tr.step(), args.batch_size)?;
         let m = tr.train_step(&batch, &mut rng);
         anyhow::ensure!(
             m.loss.is_finite(),
             "loss became {} at step {}",
             m.loss,
-            tr.step
+            tr.step()
         );
         last = Some(m.loss);
         let elapsed = start.elapsed().as_secs_f64();
         writeln!(
             csv,
             "{},{:.6},{:.6},{:.6},{:.6},{:.1}",
-            tr.step, m.loss, m.fg, m.bg, m.grad_norm, elapsed
+            tr.step(), m.loss, m.fg, m.bg, m.grad_norm, elapsed
         )?;
-        bar.set_position(tr.step);
+        bar.set_position(tr.step());
         bar.set_message(format!(
             "loss {:.4} (fg {:.4}, bg {:.4})",
             m.loss, m.fg, m.bg
         ));
-        if tr.step % args.checkpoint_every == 0 {
+        if tr.step() % args.checkpoint_every == 0 {
             csv.flush()?;
             save(&tr, &args.out, &args, elapsed, last)?;
         }
@@ -163,7 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!(
         "wrote {} at step {} (last loss {:?})",
         args.out.display(),
-        tr.step,
+        tr.step(),
         last
     );
     Ok(())

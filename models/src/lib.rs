@@ -6,5 +6,6 @@ pub mod center_field;
 pub mod device;
 pub mod extractor;
 pub mod feature_projection;
+pub mod optim;
 pub mod policy;
 pub mod weights;

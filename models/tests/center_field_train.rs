@@ -91,7 +91,7 @@ fn loss_decreases_on_a_fixed_sample() {
         .map(|s| tr.train_step(&batch, &mut rng(s)).loss)
         .sum::<f64>()
         / 5.0;
-    assert_eq!(tr.step, 65);
+    assert_eq!(tr.step(), 65);
     eprintln!("loss {first:.4} → {last:.4}");
     assert!(last < 0.75 * first, "loss {first:.4} → {last:.4}");
 }
@@ -120,7 +120,7 @@ fn resume_continues_exactly() {
     let path = dir.path().join("cf.safetensors");
     first.save(&path).unwrap();
     let mut resumed = Trainer::resume(&path, params(), Device::Cpu).unwrap();
-    assert_eq!(resumed.step, 3);
+    assert_eq!(resumed.step(), 3);
     for s in 3..5 {
         resumed.train_step(&batch, &mut rng(s));
     }

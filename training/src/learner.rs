@@ -14,7 +14,13 @@
 //! Every random draw of iteration `i` comes from a seed derived from `(config.seed, i)`, and
 //! results are combined in task order whatever order they arrive in, so a run is reproducible
 //! from its seed. Ground truth is read only by [`Learner::evaluate`].
+//!
+//! A run resumed from a checkpoint continues the interrupted run exactly: the optimiser's
+//! moments are in the checkpoint, and the iterations that were planned before the
+//! checkpoint's update (policy lag) are planned again with the weights and banks they had
+//! ([`crate::checkpoint::PendingPlan`]).
 
+use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use foundobj_agent::rollout::{Sampled, finish_batch, select_anchors};
@@ -26,17 +32,19 @@ use foundobj_core::gt::read_gt;
 use foundobj_core::ncut::ncut_masks;
 use foundobj_core::superpoint_stats::SuperpointStats;
 use foundobj_models::backbone::{Backbone, BackboneInput};
+use foundobj_models::optim::{AdamW, AdamWParams};
 use foundobj_models::policy::PolicyNet;
+use foundobj_models::weights;
 use foundobj_scoring::SceneBank;
 use rand::SeedableRng;
 use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use tch::nn::{self, OptimizerConfig};
+use tch::nn;
 use tch::{Device, Tensor};
 
 use crate::auxiliary::{LabelledEdges, edge_loss, labelled_edges};
-use crate::checkpoint::{CheckpointState, Checkpoints};
+use crate::checkpoint::{CheckpointState, Checkpoints, PendingPlan, weights_file};
 use crate::config::{TrainConfig, mix, training_scenes};
 use crate::diagnostics::{RewardDiagnostics, RewardSummary, SceneObjects};
 use crate::error::{Result, TrainingError};
@@ -53,6 +61,12 @@ pub trait BankPersistence {
     fn snapshot(&self) -> Result<String>;
     /// Restores a snapshot taken by [`BankPersistence::snapshot`].
     fn restore(&self, snapshot: &str) -> Result<()>;
+}
+
+/// Loads every variable of `vars` from safetensors `bytes` (read from `path`).
+fn load_weights(vars: &nn::VarStore, path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    weights::load(vars, "", bytes)
+        .map_err(|e| TrainingError::Corrupt(format!("{}: {e}", path.display())))
 }
 
 /// Pseudo-mask AP, agent ∪ NCut and agent only.
@@ -108,6 +122,9 @@ pub struct Plan {
     rng: ChaCha8Rng,
     planned_at: Instant,
     timing: PlanTiming,
+    /// The policy weights of `policy_version` when it is not the learner's current one (an
+    /// iteration planned again after a resume).
+    replayed_policy: Option<Vec<u8>>,
 }
 
 /// Seconds of the learner's work on one iteration outside the update.
@@ -144,6 +161,13 @@ impl Plan {
     /// (`metrics.csv`'s `wait_s`).
     pub fn add_wait(&mut self, seconds: f64) {
         self.timing.wait_s += seconds;
+    }
+
+    /// The weights of the policy version the tasks roll out with (safetensors bytes), when
+    /// the learner's current policy is a newer one: the plan of an iteration that a resumed
+    /// run plans again as the interrupted run had planned it.
+    pub fn replayed_policy(&self) -> Option<&[u8]> {
+        self.replayed_policy.as_deref()
     }
 
     /// What a trajectory record of task `task` must agree with.
@@ -184,7 +208,7 @@ pub struct Learner<'a> {
     vars: nn::VarStore,
     backbone: Backbone,
     policy: PolicyNet,
-    optimiser: nn::Optimizer,
+    optimiser: AdamW,
     store: PseudoStore,
     metrics: MetricsLog,
     checkpoints: Checkpoints,
@@ -197,6 +221,13 @@ pub struct Learner<'a> {
     /// The GT objects of every training scene (evaluation only, [`crate::diagnostics`]);
     /// loaded on first use.
     objects: Option<Vec<Option<SceneObjects>>>,
+    /// The plans not optimised yet: iteration, policy version, each task's bank.
+    live: VecDeque<(u64, u64, Vec<Option<SceneBank>>)>,
+    /// Every variable's weights at the policy versions of the live plans (for a checkpoint
+    /// to keep them).
+    version_weights: BTreeMap<u64, Vec<u8>>,
+    /// The pending plans of the checkpoint this run resumed from, to plan again.
+    replay: VecDeque<PendingPlan>,
 }
 
 impl<'a> Learner<'a> {
@@ -242,20 +273,45 @@ impl<'a> Learner<'a> {
                 }
                 committed
             };
-        let (iteration, elapsed_s, pseudo) = if resume {
+        let mut optimiser = AdamW::new(
+            &vars,
+            AdamWParams {
+                lr: config.ppo.learning_rate,
+                weight_decay: config.ppo.weight_decay,
+                ..AdamWParams::default()
+            },
+        );
+        let (iteration, elapsed_s, pseudo, replay) = if resume {
             let state = checkpoints.load(&mut vars)?;
             if let (Some(b), Some(snapshot)) = (banks, &state.banks) {
                 b.restore(snapshot)?;
             }
-            (state.iteration, state.elapsed_s, state.pseudo)
+            match &state.optimizer {
+                Some(file) => optimiser.load(&checkpoints.path(file)).map_err(|e| {
+                    TrainingError::Corrupt(format!("checkpoint optimiser state: {e}"))
+                })?,
+                None => tracing::warn!(
+                    "the checkpoint has no optimiser state (an older version wrote it): the \
+                     resumed run starts with fresh moments"
+                ),
+            }
+            for p in &state.pending {
+                if !checkpoints.path(&p.weights).is_file() {
+                    return Err(TrainingError::Corrupt(format!(
+                        "checkpoint: iteration {} was planned with {}, which is missing",
+                        p.iteration, p.weights
+                    )));
+                }
+            }
+            (
+                state.iteration,
+                state.elapsed_s,
+                state.pseudo,
+                state.pending.into(),
+            )
         } else {
-            (0, 0.0, None)
+            (0, 0.0, None, VecDeque::new())
         };
-        let optimiser = nn::AdamW {
-            wd: config.ppo.weight_decay,
-            ..Default::default()
-        }
-        .build(&vars, config.ppo.learning_rate)?;
         let mut store = PseudoStore::open(&run.pseudo(), config.pseudo)?;
         if let Some(masks) = pseudo {
             // The masks committed after the checkpoint belong to iterations that are redone.
@@ -299,6 +355,9 @@ impl<'a> Learner<'a> {
             last_finish: Instant::now(),
             gt: None,
             objects: None,
+            live: VecDeque::new(),
+            version_weights: BTreeMap::new(),
+            replay,
         })
     }
 
@@ -342,6 +401,16 @@ impl<'a> Learner<'a> {
         &self.policy
     }
 
+    /// A policy network with the weights of [`Learner::policy_weights`]' `bytes` (the
+    /// rollouts of a replayed plan in this process, [`Plan::replayed_policy`]).
+    pub fn policy_from(&self, bytes: &[u8]) -> Result<(nn::VarStore, PolicyNet)> {
+        let vars = nn::VarStore::new(self.device);
+        let policy = PolicyNet::new(&(vars.root() / "policy"), self.config.policy);
+        weights::load(&vars, POLICY_PREFIX, bytes)
+            .map_err(|e| TrainingError::Corrupt(format!("a replayed policy version: {e}")))?;
+        Ok((vars, policy))
+    }
+
     /// The policy parameters as safetensors bytes (what actors load).
     pub fn policy_weights(&self) -> Result<Vec<u8>> {
         foundobj_models::weights::encode(&self.vars, POLICY_PREFIX, None)
@@ -355,7 +424,46 @@ impl<'a> Learner<'a> {
     }
 
     /// Plans the next iteration: scenes, augmentations, features (no gradient) and tasks.
+    /// After a resume, the iterations the checkpoint lists as pending are planned with the
+    /// weights and banks they had.
     pub fn plan(&mut self) -> Result<Plan> {
+        let it = self.planned + 1;
+        let replay = match self.replay.front() {
+            Some(r) if r.iteration == it => self.replay.pop_front(),
+            _ => None,
+        };
+        let Some(replay) = replay else {
+            let version = self.iteration;
+            if !self.version_weights.contains_key(&version) {
+                let now = self.all_weights()?;
+                self.version_weights.insert(version, now);
+            }
+            return self.plan_with(version, None);
+        };
+        let current = self.all_weights()?;
+        let path = self.checkpoints.path(&replay.weights);
+        let then = std::fs::read(&path).map_err(|e| TrainingError::io(&path, e))?;
+        load_weights(&self.vars, &path, &then)?;
+        let planned = self
+            .plan_with(replay.policy_version, Some(&replay.banks))
+            .and_then(|mut plan| {
+                plan.replayed_policy = Some(self.policy_weights()?);
+                Ok(plan)
+            });
+        load_weights(&self.vars, &path, &current)?;
+        self.version_weights.insert(replay.policy_version, then);
+        planned
+    }
+
+    /// Every variable's weights as safetensors bytes.
+    fn all_weights(&self) -> Result<Vec<u8>> {
+        weights::encode(&self.vars, "", None)
+            .map_err(|e| TrainingError::Encode(format!("encoding the weights: {e}")))
+    }
+
+    /// [`Learner::plan`] with the current weights, as policy version `version`, the tasks'
+    /// banks from `banks` when given (else from the pseudo-label store).
+    fn plan_with(&mut self, version: u64, banks: Option<&[Option<SceneBank>]>) -> Result<Plan> {
         let planned_at = Instant::now();
         let it = self.planned + 1;
         let seed = mix(self.config.seed, it);
@@ -384,7 +492,7 @@ impl<'a> Learner<'a> {
         let features_s = featuring.elapsed().as_secs_f64();
         let refs: Vec<&PreparedScene> = prepared.iter().collect();
         let anchors = select_anchors(&refs, &self.config.rollout, &mut rng);
-        let tasks = prepared
+        let tasks: Vec<TaskSpec> = prepared
             .iter()
             .enumerate()
             .filter_map(|(b, p)| {
@@ -406,10 +514,33 @@ impl<'a> Learner<'a> {
                 })
             })
             .collect();
+        let tasks = match banks {
+            Some(banks) if banks.len() == tasks.len() => tasks
+                .into_iter()
+                .zip(banks)
+                .map(|(t, bank)| TaskSpec {
+                    bank: bank.clone(),
+                    ..t
+                })
+                .collect(),
+            Some(banks) => {
+                return Err(TrainingError::Corrupt(format!(
+                    "checkpoint: iteration {it} was planned with {} task(s), now {}",
+                    banks.len(),
+                    tasks.len()
+                )));
+            }
+            None => tasks,
+        };
         self.planned = it;
+        self.live.push_back((
+            it,
+            version,
+            tasks.iter().map(|t| t.bank.clone()).collect(),
+        ));
         Ok(Plan {
             iteration: it,
-            policy_version: self.iteration,
+            policy_version: version,
             tasks,
             picks,
             prepared,
@@ -423,6 +554,7 @@ impl<'a> Learner<'a> {
                 features_s,
                 wait_s: 0.0,
             },
+            replayed_policy: None,
         })
     }
 
@@ -501,6 +633,10 @@ impl<'a> Learner<'a> {
         self.last_finish = Instant::now();
         self.elapsed_s += seconds;
         self.iteration = it;
+        self.live.retain(|(i, _, _)| *i > it);
+        let live = &self.live;
+        self.version_weights
+            .retain(|v, _| live.iter().any(|(_, version, _)| version == v));
 
         let (masks, semantic) = self.store.counts();
         let mut row = MetricsRow::default();
@@ -652,14 +788,37 @@ impl<'a> Learner<'a> {
             Some(b) => Some(b.snapshot()?),
             None => None,
         };
+        let mut pending = Vec::new();
+        let mut files = Vec::new();
+        for (iteration, version, banks) in &self.live {
+            let bytes = self.version_weights.get(version).ok_or_else(|| {
+                TrainingError::Protocol(format!(
+                    "iteration {iteration} was planned with version {version}, whose weights \
+                     are not kept"
+                ))
+            })?;
+            if !files.iter().any(|(v, _)| v == version) {
+                files.push((*version, bytes.as_slice()));
+            }
+            pending.push(PendingPlan {
+                iteration: *iteration,
+                policy_version: *version,
+                weights: weights_file(*version),
+                banks: banks.clone(),
+            });
+        }
         self.checkpoints.save(
             &self.vars,
+            &self.optimiser,
+            &files,
             CheckpointState {
                 iteration: self.iteration,
                 elapsed_s: self.elapsed_s,
                 weights: String::new(),
                 banks,
                 pseudo: Some(self.store.agent_masks().clone()),
+                optimizer: None,
+                pending,
             },
         )
     }

@@ -111,13 +111,21 @@ impl MetricsRow {
         let cells: Vec<String> = self
             .0
             .iter()
-            .map(|v| match v {
-                Some(x) if x.fract() == 0.0 && x.abs() < 1e15 => format!("{}", *x as i64),
-                Some(x) => format!("{x:.6}"),
-                None => String::new(),
-            })
+            .map(|v| v.map_or(String::new(), cell))
             .collect();
         cells.join(",")
+    }
+}
+
+/// A value as `metrics.csv` prints it: six decimals, or an integer when that is what the six
+/// decimals say. Printing the value read back from a cell gives the same cell, so that the
+/// rows a resumed run keeps read as the interrupted run wrote them (`-0.000000` would come
+/// back as `0`).
+fn cell(x: f64) -> String {
+    let six = format!("{x:.6}");
+    match six.parse::<f64>() {
+        Ok(r) if r.fract() == 0.0 && r.abs() < 1e15 => format!("{}", r as i64),
+        _ => six,
     }
 }
 
@@ -238,6 +246,19 @@ impl MetricsLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_printed_cell_prints_the_same_when_read_back() {
+        for x in [
+            -1e-9, 1e-9, 0.0, -0.0, 2.5, 3.0, -7.0, 1.9999999, 0.1234567, 1e16, f64::NAN,
+        ] {
+            let once = cell(x);
+            let twice = cell(once.parse().unwrap());
+            assert_eq!(once, twice, "{x}");
+        }
+        assert_eq!(cell(-1e-9), "0");
+        assert_eq!(cell(2.5), "2.500000");
+    }
 
     #[test]
     fn rows_round_trip_and_resume_truncates() {

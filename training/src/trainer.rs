@@ -92,6 +92,13 @@ impl<'a> Trainer<'a> {
     /// order of the calls, and the result is the task-by-task one); else task by task.
     fn roll_out(&self, plan: &Plan) -> Result<Vec<Sampled>> {
         let config = self.learner.config();
+        let replayed = match plan.replayed_policy() {
+            Some(bytes) => Some(self.learner.policy_from(bytes)?),
+            None => None,
+        };
+        let policy = replayed
+            .as_ref()
+            .map_or(self.learner.policy(), |(_, policy)| policy);
         if plan.tasks.iter().all(|t| t.bank.is_some()) {
             let banks: Vec<SceneBank> = plan.tasks.iter().filter_map(|t| t.bank.clone()).collect();
             let scorer = WithBanks {
@@ -110,7 +117,7 @@ impl<'a> Trainer<'a> {
                 })
                 .collect();
             return Ok(run_tasks(
-                self.learner.policy(),
+                policy,
                 &tasks,
                 &scorer,
                 &config.rollout,
@@ -126,7 +133,7 @@ impl<'a> Trainer<'a> {
                     banks,
                 };
                 Ok(run_task(
-                    self.learner.policy(),
+                    policy,
                     prepared,
                     features,
                     &task.anchors,

@@ -8,7 +8,8 @@ use foundobj_models::policy::{
 };
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use tch::{Kind, Tensor, nn};
+use foundobj_models::optim::AdamW;
+use tch::{Kind, Tensor};
 
 use crate::memory::{Memories, MergeSample, SeedSample};
 use crate::ppo::{PpoBatch, PpoConfig, ppo_loss};
@@ -48,7 +49,7 @@ pub trait FeatureSource {
 /// Runs `config.epochs × config.minibatches` PPO steps on `memories`.
 pub fn ppo_update(
     policy: &PolicyNet,
-    optimiser: &mut nn::Optimizer,
+    optimiser: &mut AdamW,
     memories: &Memories,
     source: &mut dyn FeatureSource,
     config: &PpoConfig,
@@ -112,7 +113,7 @@ fn floats(values: impl Iterator<Item = f32>) -> Tensor {
 
 fn step_once(
     policy: &PolicyNet,
-    optimiser: &mut nn::Optimizer,
+    optimiser: &mut AdamW,
     seeds: &[&SeedSample],
     merges: &[&MergeSample],
     source: &mut dyn FeatureSource,
@@ -201,10 +202,8 @@ fn step_once(
     }
     stats.loss = total.double_value(&[]);
     optimiser.zero_grad();
-    match config.max_grad_norm {
-        Some(max) => optimiser.backward_step_clip_norm(&total, max),
-        None => optimiser.backward_step(&total),
-    }
+    total.backward();
+    optimiser.step(config.max_grad_norm);
     stats.surrogate = loss.surrogate;
     stats.critic = loss.critic;
     stats.clip_fraction = loss.clip_fraction;

@@ -163,6 +163,14 @@ pub async fn serve_grpc(
 
 /// The tasks of `plan` as messages, queued in the book.
 fn queue_plan(state: &LearnerState, plan: &Plan, config: &TrainConfig) {
+    if let Some(weights) = plan.replayed_policy() {
+        // An iteration planned again after a resume rolls out with the older version it had.
+        state
+            .policies
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(plan.policy_version, weights.to_vec().into());
+    }
     let mut book = state.book.lock().unwrap_or_else(|e| e.into_inner());
     for (i, task) in plan.tasks.iter().enumerate() {
         let (prepared, features) = plan.task_scene(i);

@@ -33,6 +33,12 @@ impl PolicyBoard {
         self.latest.send_replace(version);
     }
 
+    /// Adds `weights` as an older `version`: the newest version stays what it was, and the
+    /// next [`PolicyBoard::publish`] forgets it like any other beyond the newest `keep`.
+    pub fn insert(&mut self, version: u64, weights: Bytes) {
+        self.versions.insert(version, weights);
+    }
+
     /// Version `v`, if kept.
     pub fn get(&self, version: u64) -> Option<Bytes> {
         self.versions.get(&version).cloned()
@@ -80,5 +86,11 @@ mod tests {
         let newer: Vec<u64> = board.newer(Some(1)).into_iter().map(|(v, _)| v).collect();
         assert_eq!(newer, [2]);
         assert_eq!(board.newer(None).len(), 2);
+        // An older version put back for a replayed plan: kept, the newest unchanged.
+        board.insert(0, Bytes::from_static(b"a"));
+        assert_eq!(board.get(0).unwrap(), "a");
+        assert_eq!(*board.subscribe().borrow(), 2);
+        board.publish(3, Bytes::from_static(b"d"));
+        assert_eq!(board.range(), Some((2, 3)));
     }
 }

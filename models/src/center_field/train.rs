@@ -1,7 +1,7 @@
 //! Training of the centre field (REFERENCE §3.5, CFT): batches of augmented samples, the
 //! per-point Euclidean loss averaged over foreground and over background, AdamW with
-//! gradient-norm clipping. The optimiser is written out here (not `tch::nn::AdamW`) so that
-//! its moments can be checkpointed and a resumed run continues exactly.
+//! gradient-norm clipping ([`crate::optim::AdamW`], whose moments are checkpointed so that a
+//! resumed run continues exactly).
 
 use std::path::Path;
 
@@ -13,6 +13,7 @@ use tch::{Device, Kind, Tensor};
 use super::augment::{AugmentParams, augment};
 use super::verify::cell;
 use super::{CenterField, CenterFieldError, Result};
+use crate::optim::{AdamW, AdamWParams};
 
 /// Optimisation settings; defaults are the reference's except the batch size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -177,24 +178,25 @@ pub struct Trainer {
     pub net: CenterField,
     /// Settings.
     pub params: TrainParams,
-    names: Vec<String>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
+    opt: AdamW,
     /// The moving average of the weights (when `params.ema_decay > 0`), saved beside the
     /// checkpoint as a checkpoint of its own ([`ema_path`]).
     pub ema: Option<CenterField>,
-    /// Optimiser steps taken.
-    pub step: u64,
 }
 
 impl Trainer {
     /// A fresh optimiser for `net`; the moving average starts at `net`'s weights.
     pub fn new(net: CenterField, params: TrainParams) -> Result<Self> {
-        let vars = net.var_store().variables();
-        let mut names: Vec<String> = vars.keys().cloned().collect();
-        names.sort();
-        let m = names.iter().map(|n| vars[n].zeros_like()).collect();
-        let v = names.iter().map(|n| vars[n].zeros_like()).collect();
+        let opt = AdamW::new(
+            net.var_store(),
+            AdamWParams {
+                lr: params.lr,
+                beta1: params.beta1,
+                beta2: params.beta2,
+                eps: params.eps,
+                weight_decay: params.weight_decay,
+            },
+        );
         let ema = if params.ema_decay > 0.0 {
             Some(net.duplicate()?)
         } else {
@@ -203,12 +205,14 @@ impl Trainer {
         Ok(Trainer {
             net,
             params,
-            names,
-            m,
-            v,
+            opt,
             ema,
-            step: 0,
         })
+    }
+
+    /// Optimiser steps taken.
+    pub fn step(&self) -> u64 {
+        self.opt.steps()
     }
 
     /// `ema ← d·ema + (1 − d)·weights`.
@@ -232,60 +236,11 @@ impl Trainer {
             rng,
             self.net.device(),
         );
-        let vars = self.net.var_store().variables();
-        let params: Vec<&Tensor> = self.names.iter().map(|n| &vars[n]).collect();
-        for p in &params {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
+        self.opt.zero_grad();
         let pred = self.net.forward(&batch.occupancy, &batch.queries);
         let (loss, fg, bg) = field_loss(&pred, &batch);
         loss.backward();
-        let grads: Vec<Tensor> = params
-            .iter()
-            .map(|p| {
-                let g = p.grad();
-                if g.defined() { g } else { p.zeros_like() }
-            })
-            .collect();
-        let norm = tch::no_grad(|| {
-            grads
-                .iter()
-                .map(|g| g.square().sum(Kind::Float))
-                .fold(
-                    Tensor::zeros([], (Kind::Float, self.net.device())),
-                    |a, b| a + b,
-                )
-                .sqrt()
-        });
-        let grad_norm = f64::try_from(&norm).unwrap_or(f64::NAN);
-        let clip = if grad_norm > self.params.clip_norm {
-            self.params.clip_norm / (grad_norm + 1e-6)
-        } else {
-            1.0
-        };
-        self.step += 1;
-        let t = self.step as i32;
-        let (b1, b2) = (self.params.beta1, self.params.beta2);
-        let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
-        let lr = self.params.lr;
-        tch::no_grad(|| {
-            for (i, p) in params.iter().enumerate() {
-                let g = &grads[i] * clip;
-                let m = &mut self.m[i];
-                let v = &mut self.v[i];
-                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
-                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
-                let update = (&*m / c1) / ((&*v / c2).sqrt() + self.params.eps);
-                let mut p = p.shallow_clone();
-                if self.params.weight_decay > 0.0 {
-                    let _ = p.g_mul_scalar_(1.0 - lr * self.params.weight_decay);
-                }
-                let _ = p.g_sub_(&(update * lr));
-            }
-        });
+        let grad_norm = self.opt.step(Some(self.params.clip_norm));
         self.update_average();
         let f = |t: &Tensor| f64::try_from(t).unwrap_or(f64::NAN);
         StepMetrics {
@@ -303,13 +258,12 @@ impl Trainer {
         if let Some(ema) = &self.ema {
             ema.save(&ema_path(path))?;
         }
-        let mut named: Vec<(String, Tensor)> = Vec::new();
-        for (i, n) in self.names.iter().enumerate() {
-            named.push((format!("m.{n}"), self.m[i].shallow_clone()));
-            named.push((format!("v.{n}"), self.v[i].shallow_clone()));
-        }
-        named.push(("step".into(), Tensor::from_slice(&[self.step as i64])));
-        Tensor::write_safetensors(&named, optimiser_path(path)).map_err(CenterFieldError::Torch)
+        self.opt
+            .save(&optimiser_path(path))
+            .map_err(|e| CenterFieldError::Checkpoint {
+                path: optimiser_path(path),
+                message: e.to_string(),
+            })
     }
 
     /// Restores a run saved by [`Trainer::save`]. A run saved without a moving average starts
@@ -322,24 +276,10 @@ impl Trainer {
             tr.ema = Some(CenterField::load(&average, device)?);
         }
         let opt = optimiser_path(path);
-        let state: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&opt)
-            .map_err(|e| CenterFieldError::Checkpoint {
-                path: opt.clone(),
-                message: e.to_string(),
-            })?
-            .into_iter()
-            .collect();
-        let get = |k: &str| {
-            state.get(k).ok_or_else(|| CenterFieldError::Checkpoint {
-                path: opt.clone(),
-                message: format!("optimiser tensor {k} missing"),
-            })
-        };
-        for (i, n) in tr.names.clone().iter().enumerate() {
-            tr.m[i] = get(&format!("m.{n}"))?.to_device(device);
-            tr.v[i] = get(&format!("v.{n}"))?.to_device(device);
-        }
-        tr.step = get("step")?.int64_value(&[0]) as u64;
+        tr.opt.load(&opt).map_err(|e| CenterFieldError::Checkpoint {
+            path: opt.clone(),
+            message: e.to_string(),
+        })?;
         Ok(tr)
     }
 }
