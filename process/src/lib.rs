@@ -55,6 +55,17 @@ impl Transport {
     }
 }
 
+/// The environment variable with which `foundobj train`'s supervisor arms fail points (the
+/// `FAILPOINTS` syntax of the `fail` crate) for the first start of its child `name` alone:
+/// `FOUNDOBJ_FAILPOINTS_LEARNER`, `FOUNDOBJ_FAILPOINTS_REWARD_SERVER`,
+/// `FOUNDOBJ_FAILPOINTS_ACTOR_0`, …
+pub fn child_failpoints_variable(name: &str) -> String {
+    format!(
+        "FOUNDOBJ_FAILPOINTS_{}",
+        name.to_ascii_uppercase().replace('-', "_")
+    )
+}
+
 /// The format [`init_tracing`] set up (text before it runs).
 static FORMAT: std::sync::OnceLock<LogFormat> = std::sync::OnceLock::new();
 

@@ -1,7 +1,8 @@
-//! The supervised run: `foundobj train` starts one reward server, the learner and `--actors`
-//! actors as child processes (the `reward-server`, `learner` and `actor` binaries beside
-//! `foundobj`), shows one progress line from the learner's `status.json`, restarts a crashed
-//! actor or reward server, stops everything cleanly on Ctrl-C, and prints a summary.
+//! The supervised run: `foundobj train` starts `--reward-servers` reward servers (one by
+//! default), the learner and `--actors` actors as child processes (the `reward-server`,
+//! `learner` and `actor` binaries beside `foundobj`), shows one progress line from the
+//! learner's `status.json`, restarts a crashed process (the learner from its last
+//! checkpoint), stops everything cleanly on Ctrl-C, and prints a summary.
 //!
 //! Children run in their own process group, so Ctrl-C reaches only the supervisor, which
 //! then stops the learner first (it checkpoints the last finished iteration), then the
@@ -13,7 +14,10 @@
 //! Restarts follow a budget, like a crash-loop back-off: a process restarted more than
 //! `--max-restarts` times within `--restart-window-min` minutes stops the run with the last
 //! lines of its log, and restarts after the first in a window wait 1, 2, 4, … s (at most
-//! 30 s). A learner that exits with [`EXIT_RUN_FAILED`] (a task failed the same way twice:
+//! 30 s). `FAILPOINTS` (fault injection, the `fail` crate) reaches each child's first start
+//! only, so that a fail point that kills a process does not kill its restart too; and
+//! `FOUNDOBJ_FAILPOINTS_<NAME>` (`LEARNER`, `REWARD_SERVER`, `REWARD_SERVER_1`, `ACTOR_0`, …)
+//! arms fail points for the first start of that child alone (`foundobj bench chaos`). A learner that exits with [`EXIT_RUN_FAILED`] (a task failed the same way twice:
 //! retrying cannot fix it) stops the run at once with its reason.
 
 use std::collections::VecDeque;
@@ -157,6 +161,11 @@ impl Proc {
         if std::env::var_os(policy).is_none() {
             command.env(policy, value);
         }
+        if self.restarts > 0 {
+            command.env_remove("FAILPOINTS");
+        } else if let Some(spec) = std::env::var_os(foundobj_process::child_failpoints_variable(&self.name)) {
+            command.env("FAILPOINTS", spec);
+        }
         command
             .args(&self.command[1..])
             .stdin(Stdio::null())
@@ -296,7 +305,9 @@ fn free_port() -> anyhow::Result<u16> {
 #[derive(Serialize)]
 struct ProcessesFile {
     supervisor: u32,
+    /// The first reward server (the only one unless `--reward-servers` says otherwise).
     reward_server: Option<u32>,
+    reward_servers: Vec<Option<u32>>,
     learner: Option<u32>,
     actors: Vec<Option<u32>>,
 }
@@ -304,7 +315,8 @@ struct ProcessesFile {
 fn write_processes(out: &Path, procs: &Processes) -> anyhow::Result<()> {
     let p = ProcessesFile {
         supervisor: std::process::id(),
-        reward_server: procs.reward.pid(),
+        reward_server: procs.rewards.first().and_then(Proc::pid),
+        reward_servers: procs.rewards.iter().map(Proc::pid).collect(),
         learner: procs.learner.pid(),
         actors: procs.actors.iter().map(Proc::pid).collect(),
     };
@@ -325,20 +337,20 @@ fn num(v: &Value, key: &str) -> Option<f64> {
 
 /// The processes of a supervised run.
 struct Processes {
-    reward: Proc,
+    rewards: Vec<Proc>,
     learner: Proc,
     actors: Vec<Proc>,
 }
 
-/// The reward server and the learner of a run, not started yet; the reward server's address
-/// for the actors.
+/// The reward servers and the learner of a run, not started yet; the reward servers'
+/// addresses for the actors.
 fn plan_processes(
     args: &Args,
     out: &Path,
     config: &RunConfig,
     plan: &ThreadPlan,
     logs: &Path,
-) -> anyhow::Result<(Proc, Proc, String)> {
+) -> anyhow::Result<(Vec<Proc>, Proc, Vec<String>)> {
     let tag = format!("foundobj-{}", std::process::id());
     let dataset = config.dataset.display().to_string();
     // The children log as this process does (`foundobj --log-format`).
@@ -346,42 +358,49 @@ fn plan_processes(
     let reward_toml = out.join("reward.toml");
     std::fs::write(&reward_toml, toml::to_string(&config.reward)?)
         .with_context(|| format!("writing {}", reward_toml.display()))?;
-    let reward_listen = match args.transport {
-        Transport::Shm => format!("shm://{tag}-reward"),
-        Transport::Grpc => format!("127.0.0.1:{}", free_port()?),
-    };
-    let mut reward_args = vec![
-        "--dataset".into(),
-        dataset.clone(),
-        "--listen".into(),
-        reward_listen.clone(),
-        "--preload".into(),
-        "all".into(),
-        "--config".into(),
-        reward_toml.display().to_string(),
-        "--rule".into(),
-        config.reward.rule.to_string(),
-        "--snapshot".into(),
-        out.join("banks.json").display().to_string(),
-        "--log-format".into(),
-        log_format.into(),
-    ];
-    if config.reward.rule != RewardRule::SemanticOnly
-        && let Some(cf) = &args.center_field
-    {
-        reward_args.extend(["--center-field".into(), cf.display().to_string()]);
+    let mut rewards = Vec::new();
+    let mut reward_addresses = Vec::new();
+    for j in 0..args.reward_servers.max(1) {
+        // The first server keeps the names of a run with one.
+        let suffix = if j == 0 { String::new() } else { format!("-{j}") };
+        let reward_listen = match args.transport {
+            Transport::Shm => format!("shm://{tag}-reward{suffix}"),
+            Transport::Grpc => format!("127.0.0.1:{}", free_port()?),
+        };
+        let mut reward_args = vec![
+            "--dataset".into(),
+            dataset.clone(),
+            "--listen".into(),
+            reward_listen.clone(),
+            "--preload".into(),
+            "all".into(),
+            "--config".into(),
+            reward_toml.display().to_string(),
+            "--rule".into(),
+            config.reward.rule.to_string(),
+            "--snapshot".into(),
+            out.join(format!("banks{suffix}.json")).display().to_string(),
+            "--log-format".into(),
+            log_format.into(),
+        ];
+        if config.reward.rule != RewardRule::SemanticOnly
+            && let Some(cf) = &args.center_field
+        {
+            reward_args.extend(["--center-field".into(), cf.display().to_string()]);
+        }
+        reward_args.extend([
+            "--threads".into(),
+            plan.reward_server.compute.to_string(),
+            "--io-threads".into(),
+            plan.reward_server.io.to_string(),
+        ]);
+        let name = format!("reward-server{suffix}");
+        rewards.push(Proc::new(&name, "reward-server", reward_args, logs)?);
+        reward_addresses.push(match args.transport {
+            Transport::Shm => reward_listen,
+            Transport::Grpc => format!("http://{reward_listen}"),
+        });
     }
-    reward_args.extend([
-        "--threads".into(),
-        plan.reward_server.compute.to_string(),
-        "--io-threads".into(),
-        plan.reward_server.io.to_string(),
-    ]);
-    let reward = Proc::new("reward-server", "reward-server", reward_args, logs)?;
-    let reward_address = match args.transport {
-        Transport::Shm => reward_listen.clone(),
-        Transport::Grpc => format!("http://{reward_listen}"),
-    };
     let learner_listen = match args.transport {
         Transport::Shm => format!("shm://{tag}-learner"),
         // A fixed port: a restarted learner must be where the actors look for it.
@@ -394,8 +413,6 @@ fn plan_processes(
         out.display().to_string(),
         "--listen".into(),
         learner_listen,
-        "--reward".into(),
-        reward_address.clone(),
         "--task-deadline-s".into(),
         args.task_deadline_s.to_string(),
         "--threads".into(),
@@ -405,17 +422,20 @@ fn plan_processes(
         "--log-format".into(),
         log_format.into(),
     ];
+    for address in &reward_addresses {
+        learner_args.extend(["--reward".into(), address.clone()]);
+    }
     if args.resume {
         learner_args.push("--resume".into());
     }
     let learner = Proc::new("learner", "learner", learner_args, logs)?;
-    Ok((reward, learner, reward_address))
+    Ok((rewards, learner, reward_addresses))
 }
 
 /// The threads of the run's processes on the cores of `--cores` (default: this machine's).
 fn thread_plan(args: &Args) -> ThreadPlan {
     let cores = args.cores.unwrap_or_else(ThreadPlan::available_cores);
-    ThreadPlan::new(cores, args.actors, 1)
+    ThreadPlan::new(cores, args.actors, args.reward_servers.max(1))
 }
 
 /// A process's libtorch threads: `--threads` (the configuration's `threads`) when set, else
@@ -448,12 +468,23 @@ fn start_processes(
             ""
         }
     );
-    let (mut reward, mut learner, reward_address) = plan_processes(args, out, config, &plan, logs)?;
-    reward.start(1, Duration::from_secs(300))?;
+    let (mut rewards, mut learner, reward_addresses) =
+        plan_processes(args, out, config, &plan, logs)?;
+    let stop_rewards = |rewards: &mut [Proc]| {
+        for r in rewards {
+            r.stop(Duration::from_secs(5));
+        }
+    };
+    for j in 0..rewards.len() {
+        if let Err(e) = rewards[j].start(1, Duration::from_secs(300)) {
+            stop_rewards(&mut rewards[..j]);
+            return Err(e);
+        }
+    }
     let learner_address = match learner.start(1, Duration::from_secs(300)) {
         Ok(a) => a[0].replace("grpc://", "http://"),
         Err(e) => {
-            reward.stop(Duration::from_secs(5));
+            stop_rewards(&mut rewards);
             return Err(e);
         }
     };
@@ -464,11 +495,9 @@ fn start_processes(
             Proc::new(
                 &format!("actor-{i}"),
                 "actor",
-                vec![
+                [
                     "--learner".into(),
                     learner_address.clone(),
-                    "--reward".into(),
-                    reward_address.clone(),
                     "--dataset".into(),
                     dataset.clone(),
                     "--id".into(),
@@ -477,7 +506,14 @@ fn start_processes(
                     threads.clone(),
                     "--log-format".into(),
                     foundobj_process::log_format().as_str().into(),
-                ],
+                ]
+                .into_iter()
+                .chain(
+                    reward_addresses
+                        .iter()
+                        .flat_map(|a| ["--reward".to_string(), a.clone()]),
+                )
+                .collect(),
                 logs,
             )
         })
@@ -486,7 +522,7 @@ fn start_processes(
         a.start(0, Duration::ZERO)?;
     }
     let procs = Processes {
-        reward,
+        rewards,
         learner,
         actors,
     };
@@ -562,7 +598,7 @@ impl Watch {
     ) -> Option<anyhow::Result<()>> {
         let now = Instant::now();
         let Processes {
-            reward,
+            rewards,
             learner,
             actors,
         } = procs;
@@ -613,16 +649,18 @@ impl Watch {
                 return Some(Err(e));
             }
         }
-        if reward.restart_due.is_none()
-            && let Some(status) = reward.poll()
-            && let Err(e) = self.exited(bar, reward, status)
-        {
-            return Some(Err(e));
-        }
-        if reward.restart_due.is_some_and(|t| t <= now) {
-            reward.restart_due = None;
-            if let Err(e) = reward.start(1, Duration::from_secs(300)) {
+        for reward in rewards.iter_mut() {
+            if reward.restart_due.is_none()
+                && let Some(status) = reward.poll()
+                && let Err(e) = self.exited(bar, reward, status)
+            {
                 return Some(Err(e));
+            }
+            if reward.restart_due.is_some_and(|t| t <= now) {
+                reward.restart_due = None;
+                if let Err(e) = reward.start(1, Duration::from_secs(300)) {
+                    return Some(Err(e));
+                }
             }
         }
         for a in actors.iter_mut() {
@@ -650,6 +688,9 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     if args.actors == 0 {
         bail!("--actors must be at least 1");
     }
+    if args.reward_servers == 0 {
+        bail!("--reward-servers must be at least 1");
+    }
     if !args.restart_window_min.is_finite() || args.restart_window_min < 0.0 {
         bail!("--restart-window-min must be a number of minutes ≥ 0");
     }
@@ -659,10 +700,12 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     let start = Instant::now();
     let mut procs = start_processes(args, out, config, &logs)?;
     eprintln!(
-        "training {} → {} with {} actor(s) over {}, reward rule {}; logs in {}",
+        "training {} → {} with {} actor(s) and {} reward server(s) over {}, reward rule {}; \
+         logs in {}",
         config.dataset.display(),
         out.display(),
         args.actors,
+        args.reward_servers,
         match args.transport {
             Transport::Shm => "shared memory",
             Transport::Grpc => "gRPC",
@@ -688,7 +731,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(250));
         if let Some(s) = read_status(out) {
             bar.set_position(num(&s, "iteration").unwrap_or(0.0) as u64);
-            let restarts = procs.reward.restarts
+            let restarts = procs.rewards.iter().map(|r| r.restarts).sum::<u32>()
                 + procs.learner.restarts
                 + procs.actors.iter().map(|a| a.restarts).sum::<u32>();
             bar.set_message(progress_message(&s, restarts, watch.last_error.as_deref()));
@@ -708,7 +751,7 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
     };
     bar.finish_and_clear();
     let Processes {
-        mut reward,
+        mut rewards,
         mut learner,
         mut actors,
     } = procs;
@@ -721,10 +764,12 @@ pub fn run(args: &Args, out: &Path, config: &RunConfig) -> anyhow::Result<()> {
         a.stop(Duration::from_secs(5));
     }
     learner.stop(Duration::from_secs(30));
-    reward.stop(Duration::from_secs(10));
+    for reward in &mut rewards {
+        reward.stop(Duration::from_secs(10));
+    }
     let _ = std::fs::remove_file(out.join("processes.json"));
     let procs = Processes {
-        reward,
+        rewards,
         learner,
         actors,
     };
@@ -749,7 +794,7 @@ fn summarise(
     error: Option<&str>,
 ) -> anyhow::Result<()> {
     let Processes {
-        reward,
+        rewards,
         learner,
         actors,
     } = procs;
@@ -764,7 +809,7 @@ fn summarise(
         "interrupted": interrupted,
         "wall_s": wall.as_secs_f64(),
         "actor_restarts": restarts,
-        "reward_server_restarts": reward.restarts,
+        "reward_server_restarts": rewards.iter().map(|r| r.restarts).sum::<u32>(),
         "learner_restarts": learner.restarts,
         "status": status,
         "eval": eval,

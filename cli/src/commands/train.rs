@@ -45,6 +45,10 @@ pub struct Args {
     /// Actor processes.
     #[arg(long, default_value_t = 2)]
     pub actors: usize,
+    /// Reward server processes (a supervised run); scenes are spread over them by
+    /// rendezvous hashing of their ids, as actors do with any list of reward servers.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub reward_servers: usize,
     /// How the processes talk.
     #[arg(long, value_enum, default_value_t = Transport::Shm)]
     pub transport: Transport,
