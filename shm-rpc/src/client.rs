@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use iceoryx2::port::client::Client;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
@@ -47,9 +47,9 @@ impl ShmClient {
     /// [`ShmError::Unavailable`] if there is none.
     pub fn connect(name: &str, service: &str) -> Result<Self> {
         let endpoints = Endpoints::new(name, service)?;
-        let unavailable = |e: &dyn std::fmt::Debug| {
+        let unavailable = |part: &str, e: &dyn std::fmt::Debug| {
             ShmError::Unavailable(format!(
-                "no {service} server at shm://{name} (iceoryx2: {e:?})"
+                "no {service} server at shm://{name} (iceoryx2, opening {part}: {e:?})"
             ))
         };
         let node = node()?;
@@ -58,7 +58,7 @@ impl ShmClient {
             .request_response::<[u8], [u8]>()
             .request_user_header::<RequestHeader>()
             .open()
-            .map_err(|e| unavailable(&e))?
+            .map_err(|e| unavailable("call", &e))?
             .client_builder()
             .initial_max_slice_len(INITIAL_SLICE_LEN)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
@@ -68,7 +68,7 @@ impl ShmClient {
             .service_builder(&endpoints.requests()?)
             .event()
             .open()
-            .map_err(|e| unavailable(&e))?
+            .map_err(|e| unavailable("requests", &e))?
             .notifier_builder()
             .create()
             .map_err(iox("request notifier"))?;
@@ -139,9 +139,10 @@ impl ShmClient {
                 next_check = now + DEAD_SERVER_CHECK;
                 continue;
             }
-            self.responses
-                .timed_wait(|_| {}, left.min(next_check - now))
-                .map_err(iox("wait for response"))?;
+            match self.responses.timed_wait(|_| {}, left.min(next_check - now)) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(iox("wait for response")(e)),
+            }
         }
     }
 }

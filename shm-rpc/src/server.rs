@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
@@ -44,9 +45,13 @@ impl ShmServer {
             std::thread::Builder::new()
                 .name(format!("shm-{service}"))
                 .spawn(move || {
-                    serve(
+                    let served = serve(
                         &endpoints, handler, runtime, config, &stop, &in_flight, ready_tx,
-                    )
+                    );
+                    if let Err(e) = &served {
+                        tracing::error!(name = %endpoints.name, service = %endpoints.service, error = %e, "shared-memory transport failed");
+                    }
+                    served
                 })
                 .map_err(|e| ShmError::Internal(format!("cannot start the shm thread: {e}")))?
         };
@@ -160,9 +165,13 @@ fn serve(
     let notifiers: Notifiers = Arc::default();
     let poll = Duration::from_millis(config.poll_ms.max(1));
     while !stop.load(Ordering::Acquire) {
-        listener
-            .timed_wait(|_| {}, poll)
-            .map_err(iox("wait for requests"))?;
+        // A signal (SIGSTOP/SIGCONT, a profiler's) interrupts the wait; that is no reason to
+        // stop serving (the thread's end takes the services with it, and every client finds
+        // nothing at the name while the process lives on).
+        match listener.timed_wait(|_| {}, poll) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(iox("wait for requests")(e)),
+        }
         while let Some(active) = server.receive().map_err(iox("receive"))? {
             let token = active.user_header().client;
             let notifier = match response_notifier(&node, endpoints, token, &notifiers) {
