@@ -59,61 +59,39 @@ pub enum OptimError {
     Torch(#[from] tch::TchError),
 }
 
-/// AdamW over the trainable variables of a var store (sorted by name), with gradient-norm
-/// clipping.
-#[derive(Debug)]
-pub struct AdamW {
-    params: AdamWParams,
-    names: Vec<String>,
-    vars: Vec<Tensor>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
-    /// Steps taken.
-    step: u64,
+/// An optimiser of a var store's trainable variables, stepped on their gradients.
+pub trait Optimiser {
+    /// Zeroes every gradient.
+    fn zero_grad(&self);
+    /// One step on the current gradients, clipped to a global norm of `clip_norm` when
+    /// given; returns the gradients' norm before clipping.
+    fn step(&mut self, clip_norm: Option<f64>) -> f64;
 }
 
-impl AdamW {
-    /// A fresh optimiser (zero moments) over every trainable variable of `vars`.
-    pub fn new(vars: &VarStore, params: AdamWParams) -> Self {
-        let named = vars.variables();
-        let mut names: Vec<String> = named
-            .iter()
-            .filter(|(_, t)| t.requires_grad())
-            .map(|(n, _)| n.clone())
-            .collect();
-        names.sort();
-        let vars: Vec<Tensor> = names.iter().map(|n| named[n].shallow_clone()).collect();
-        let zeros = || vars.iter().map(Tensor::zeros_like).collect();
-        AdamW {
-            params,
-            names,
-            m: zeros(),
-            v: zeros(),
-            vars,
-            step: 0,
-        }
-    }
+/// The trainable variables of `vars`, sorted by name.
+fn trainable(vars: &VarStore) -> (Vec<String>, Vec<Tensor>) {
+    let named = vars.variables();
+    let mut names: Vec<String> = named
+        .iter()
+        .filter(|(_, t)| t.requires_grad())
+        .map(|(n, _)| n.clone())
+        .collect();
+    names.sort();
+    let tensors = names.iter().map(|n| named[n].shallow_clone()).collect();
+    (names, tensors)
+}
 
-    /// Steps taken.
-    pub fn steps(&self) -> u64 {
-        self.step
-    }
+/// What one step applies: the defined gradients of `vars`, their global norm, and the factor
+/// that clips it to `clip_norm`.
+struct Gradients {
+    grads: Vec<Option<Tensor>>,
+    norm: f64,
+    clip: f64,
+}
 
-    /// Zeroes every gradient.
-    pub fn zero_grad(&self) {
-        for p in &self.vars {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
-    }
-
-    /// One step on the current gradients, clipped to a global norm of `clip_norm` when given;
-    /// returns the gradients' norm before clipping.
-    pub fn step(&mut self, clip_norm: Option<f64>) -> f64 {
-        let grads: Vec<Option<Tensor>> = self
-            .vars
+impl Gradients {
+    fn of(vars: &[Tensor], clip_norm: Option<f64>) -> Self {
+        let grads: Vec<Option<Tensor>> = vars
             .iter()
             .map(|p| Some(p.grad()).filter(Tensor::defined))
             .collect();
@@ -136,6 +114,97 @@ impl AdamW {
             Some(max) if norm > max => max / (norm + 1e-6),
             _ => 1.0,
         };
+        Gradients { grads, norm, clip }
+    }
+}
+
+fn zero_gradients(vars: &[Tensor]) {
+    for p in vars {
+        let mut g = p.grad();
+        if g.defined() {
+            let _ = g.zero_();
+        }
+    }
+}
+
+/// Plain gradient descent, `p ← p − lr·g` (no momentum, no state): for updates that must
+/// stop where the gradient vanishes.
+#[derive(Debug)]
+pub struct Sgd {
+    lr: f64,
+    vars: Vec<Tensor>,
+}
+
+impl Sgd {
+    /// Gradient descent with learning rate `lr` over every trainable variable of `vars`.
+    pub fn new(vars: &VarStore, lr: f64) -> Self {
+        Sgd {
+            lr,
+            vars: trainable(vars).1,
+        }
+    }
+}
+
+impl Optimiser for Sgd {
+    fn zero_grad(&self) {
+        zero_gradients(&self.vars);
+    }
+
+    fn step(&mut self, clip_norm: Option<f64>) -> f64 {
+        let g = Gradients::of(&self.vars, clip_norm);
+        tch::no_grad(|| {
+            for (p, grad) in self.vars.iter().zip(&g.grads) {
+                if let Some(grad) = grad {
+                    let _ = p.shallow_clone().g_sub_(&(grad * (g.clip * self.lr)));
+                }
+            }
+        });
+        g.norm
+    }
+}
+
+/// AdamW over the trainable variables of a var store (sorted by name), with gradient-norm
+/// clipping.
+#[derive(Debug)]
+pub struct AdamW {
+    params: AdamWParams,
+    names: Vec<String>,
+    vars: Vec<Tensor>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Steps taken.
+    step: u64,
+}
+
+impl AdamW {
+    /// A fresh optimiser (zero moments) over every trainable variable of `vars`.
+    pub fn new(vars: &VarStore, params: AdamWParams) -> Self {
+        let (names, vars) = trainable(vars);
+        let zeros = || vars.iter().map(Tensor::zeros_like).collect();
+        AdamW {
+            params,
+            names,
+            m: zeros(),
+            v: zeros(),
+            vars,
+            step: 0,
+        }
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Zeroes every gradient.
+    pub fn zero_grad(&self) {
+        zero_gradients(&self.vars);
+    }
+
+    /// One step on the current gradients, clipped to a global norm of `clip_norm` when given;
+    /// returns the gradients' norm before clipping.
+    pub fn step(&mut self, clip_norm: Option<f64>) -> f64 {
+        let gradients = Gradients::of(&self.vars, clip_norm);
         self.step += 1;
         let AdamWParams {
             lr,
@@ -147,9 +216,9 @@ impl AdamW {
         let t = self.step.min(i32::MAX as u64) as i32;
         let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
         tch::no_grad(|| {
-            for (i, grad) in grads.iter().enumerate() {
+            for (i, grad) in gradients.grads.iter().enumerate() {
                 let Some(grad) = grad else { continue };
-                let g = grad * clip;
+                let g = grad * gradients.clip;
                 let m = &mut self.m[i];
                 let v = &mut self.v[i];
                 let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
@@ -162,7 +231,7 @@ impl AdamW {
                 let _ = p.g_sub_(&(update * lr));
             }
         });
-        norm
+        gradients.norm
     }
 
     /// The moments (`m.NAME`, `v.NAME`) and the step count (`step`) as named tensors.
@@ -218,6 +287,16 @@ impl AdamW {
         self.v = v;
         self.step = step.max(0) as u64;
         Ok(())
+    }
+}
+
+impl Optimiser for AdamW {
+    fn zero_grad(&self) {
+        AdamW::zero_grad(self);
+    }
+
+    fn step(&mut self, clip_norm: Option<f64>) -> f64 {
+        AdamW::step(self, clip_norm)
     }
 }
 

@@ -3,12 +3,12 @@
 //! backbone; seed and merge transitions share one clipped surrogate.
 
 use foundobj_agent::rollout::{gather, region_token};
+use foundobj_models::optim::Optimiser;
 use foundobj_models::policy::{
     PolicyNet, bernoulli_entropy, bernoulli_log_prob, categorical_entropy, categorical_log_prob,
 };
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use foundobj_models::optim::AdamW;
 use tch::{Kind, Tensor};
 
 use crate::memory::{Memories, MergeSample, SeedSample};
@@ -49,7 +49,7 @@ pub trait FeatureSource {
 /// Runs `config.epochs × config.minibatches` PPO steps on `memories`.
 pub fn ppo_update(
     policy: &PolicyNet,
-    optimiser: &mut AdamW,
+    optimiser: &mut dyn Optimiser,
     memories: &Memories,
     source: &mut dyn FeatureSource,
     config: &PpoConfig,
@@ -113,7 +113,7 @@ fn floats(values: impl Iterator<Item = f32>) -> Tensor {
 
 fn step_once(
     policy: &PolicyNet,
-    optimiser: &mut AdamW,
+    optimiser: &mut dyn Optimiser,
     seeds: &[&SeedSample],
     merges: &[&MergeSample],
     source: &mut dyn FeatureSource,

@@ -3,6 +3,7 @@
 //! action (the tests fail); removing the clip lets one update move the policy far beyond the
 //! trust region (the clip test fails).
 
+use foundobj_models::optim::{AdamW, AdamWParams, Sgd};
 use foundobj_models::policy::{PolicyConfig, PolicyNet};
 use foundobj_training::gae::gae;
 use foundobj_training::memory::{Memories, MergeSample, SeedSample};
@@ -10,7 +11,6 @@ use foundobj_training::ppo::PpoConfig;
 use foundobj_training::update::{FeatureSource, ppo_update};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tch::nn::OptimizerConfig;
 use tch::{Device, Kind, Tensor, nn};
 
 const GOOD_SEED: usize = 3;
@@ -108,7 +108,13 @@ fn train_seed(sign: f32) -> f64 {
         minibatch_size: 32,
         ..PpoConfig::default()
     };
-    let mut opt = nn::AdamW::default().build(&vs, 3e-3).unwrap();
+    let mut opt = AdamW::new(
+        &vs,
+        AdamWParams {
+            lr: 3e-3,
+            ..AdamWParams::default()
+        },
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let mut source = Fixed(features.shallow_clone());
     for _ in 0..60 {
@@ -145,7 +151,13 @@ fn train_merge(sign: f32) -> Vec<f32> {
         minibatch_size: 64,
         ..PpoConfig::default()
     };
-    let mut opt = nn::AdamW::default().build(&vs, 3e-3).unwrap();
+    let mut opt = AdamW::new(
+        &vs,
+        AdamWParams {
+            lr: 3e-3,
+            ..AdamWParams::default()
+        },
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut source = Fixed(features.shallow_clone());
     for _ in 0..80 {
@@ -232,7 +244,7 @@ fn one_long_update(clip: f64) -> (f64, f64, f64) {
     assert!(memories.seed.iter().any(|s| s.action == good));
     // Plain gradient descent: no momentum to carry the update past the point where the
     // clipped gradient vanishes.
-    let mut opt = nn::Sgd::default().build(&vs, 0.05).unwrap();
+    let mut opt = Sgd::new(&vs, 0.05);
     let mut source = Fixed(features.shallow_clone());
     let stats = ppo_update(&policy, &mut opt, &memories, &mut source, &config, &mut rng);
     let after = seed_probability(&policy, &features).double_value(&[0, good as i64]);

@@ -1,7 +1,9 @@
 //! `foundobj bench`: whole-system figures. `bench reward` measures the round trip to a
 //! running reward server over one transport; `bench load` ([`load`]) is the reward server's
-//! load test; `bench quality` ([`quality`]) is the segmentation-quality table.
+//! load test; `bench quality` ([`quality`]) is the segmentation-quality table; `bench chaos`
+//! ([`chaos`]) runs the main job under a random schedule of faults.
 
+pub mod chaos;
 pub mod load;
 pub mod quality;
 pub mod rollout;
@@ -34,6 +36,10 @@ pub enum Command {
     /// on the same train and held-out scenes (report.md, report.json, PR and training curves,
     /// rendered scenes).
     Quality(quality::QualityArgs),
+    /// The main job under a seeded random schedule of kills and stops of every process,
+    /// checked against the same run without faults (exactness with one actor, invariants
+    /// with several).
+    Chaos(chaos::ChaosArgs),
 }
 
 use foundobj_process::Transport;
@@ -125,6 +131,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Reward(args) => reward(args),
         Command::Rollout(args) => rollout::run(args),
         Command::Load(args) => load::run(args),
+        Command::Chaos(args) => chaos::run(args),
         // It trains the agent: the tensor binary runs it.
         Command::Quality(_) => Err(crate::siblings::exec_torch()),
     }

@@ -598,14 +598,15 @@ fn print_tables(rows: &[Row], netns: bool) {
     );
 }
 
-/// Runs the benchmark.
-pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
-    let dataset = args
-        .dataset
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(crate::commands::train::DEFAULT_DATASET));
+/// The dataset of a benchmark that runs `foundobj train`: `given`, or the built-in one
+/// (synthesised when absent); absolute.
+pub fn resolve_dataset(given: Option<&Path>) -> anyhow::Result<PathBuf> {
+    let dataset = given.map_or_else(
+        || PathBuf::from(crate::commands::train::DEFAULT_DATASET),
+        Path::to_path_buf,
+    );
     if !dataset.join("dataset.toml").is_file() {
-        if args.dataset.is_none() {
+        if given.is_none() {
             crate::commands::train::synthesise_builtin(&dataset)?;
         } else {
             bail!(
@@ -614,7 +615,12 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
             );
         }
     }
-    let dataset = dataset.canonicalize()?;
+    Ok(dataset.canonicalize()?)
+}
+
+/// Runs the benchmark.
+pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
+    let dataset = resolve_dataset(args.dataset.as_deref())?;
     let tmp = tempfile_dir()?;
     let dir = args.out.clone().unwrap_or_else(|| tmp.clone());
     std::fs::create_dir_all(&dir)?;
