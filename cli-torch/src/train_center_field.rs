@@ -146,7 +146,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         writeln!(
             csv,
             "{},{:.6},{:.6},{:.6},{:.6},{:.1}",
-            tr.step(), m.loss, m.fg, m.bg, m.grad_norm, elapsed
+            tr.step(),
+            m.loss,
+            m.fg,
+            m.bg,
+            m.grad_norm,
+            elapsed
         )?;
         bar.set_position(tr.step());
         bar.set_message(format!(

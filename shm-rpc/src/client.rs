@@ -139,7 +139,10 @@ impl ShmClient {
                 next_check = now + DEAD_SERVER_CHECK;
                 continue;
             }
-            match self.responses.timed_wait(|_| {}, left.min(next_check - now)) {
+            match self
+                .responses
+                .timed_wait(|_| {}, left.min(next_check - now))
+            {
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                 Err(e) => return Err(iox("wait for response")(e)),
             }

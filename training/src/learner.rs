@@ -533,11 +533,8 @@ impl<'a> Learner<'a> {
             None => tasks,
         };
         self.planned = it;
-        self.live.push_back((
-            it,
-            version,
-            tasks.iter().map(|t| t.bank.clone()).collect(),
-        ));
+        self.live
+            .push_back((it, version, tasks.iter().map(|t| t.bank.clone()).collect()));
         Ok(Plan {
             iteration: it,
             policy_version: version,

@@ -250,7 +250,17 @@ mod tests {
     #[test]
     fn a_printed_cell_prints_the_same_when_read_back() {
         for x in [
-            -1e-9, 1e-9, 0.0, -0.0, 2.5, 3.0, -7.0, 1.9999999, 0.1234567, 1e16, f64::NAN,
+            -1e-9,
+            1e-9,
+            0.0,
+            -0.0,
+            2.5,
+            3.0,
+            -7.0,
+            1.9999999,
+            0.1234567,
+            1e16,
+            f64::NAN,
         ] {
             let once = cell(x);
             let twice = cell(once.parse().unwrap());

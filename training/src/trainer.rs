@@ -116,12 +116,7 @@ impl<'a> Trainer<'a> {
                     }
                 })
                 .collect();
-            return Ok(run_tasks(
-                policy,
-                &tasks,
-                &scorer,
-                &config.rollout,
-            )?);
+            return Ok(run_tasks(policy, &tasks, &scorer, &config.rollout)?);
         }
         (0..plan.tasks.len())
             .map(|i| {

@@ -163,7 +163,9 @@ impl Proc {
         }
         if self.restarts > 0 {
             command.env_remove("FAILPOINTS");
-        } else if let Some(spec) = std::env::var_os(foundobj_process::child_failpoints_variable(&self.name)) {
+        } else if let Some(spec) =
+            std::env::var_os(foundobj_process::child_failpoints_variable(&self.name))
+        {
             command.env("FAILPOINTS", spec);
         }
         command
@@ -362,7 +364,11 @@ fn plan_processes(
     let mut reward_addresses = Vec::new();
     for j in 0..args.reward_servers.max(1) {
         // The first server keeps the names of a run with one.
-        let suffix = if j == 0 { String::new() } else { format!("-{j}") };
+        let suffix = if j == 0 {
+            String::new()
+        } else {
+            format!("-{j}")
+        };
         let reward_listen = match args.transport {
             Transport::Shm => format!("shm://{tag}-reward{suffix}"),
             Transport::Grpc => format!("127.0.0.1:{}", free_port()?),
@@ -379,7 +385,9 @@ fn plan_processes(
             "--rule".into(),
             config.reward.rule.to_string(),
             "--snapshot".into(),
-            out.join(format!("banks{suffix}.json")).display().to_string(),
+            out.join(format!("banks{suffix}.json"))
+                .display()
+                .to_string(),
             "--log-format".into(),
             log_format.into(),
         ];

@@ -276,10 +276,12 @@ impl Trainer {
             tr.ema = Some(CenterField::load(&average, device)?);
         }
         let opt = optimiser_path(path);
-        tr.opt.load(&opt).map_err(|e| CenterFieldError::Checkpoint {
-            path: opt.clone(),
-            message: e.to_string(),
-        })?;
+        tr.opt
+            .load(&opt)
+            .map_err(|e| CenterFieldError::Checkpoint {
+                path: opt.clone(),
+                message: e.to_string(),
+            })?;
         Ok(tr)
     }
 }
