@@ -21,7 +21,7 @@ use std::process::Command;
 use serde_json::Value;
 
 mod common;
-use common::{s, tiny_dataset};
+use common::{checkpointed_run_config, s, tiny_dataset};
 
 fn env_or(name: &str, default: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| default.to_string())
@@ -31,13 +31,7 @@ fn env_or(name: &str, default: &str) -> String {
 fn chaos(flags: &[&str]) -> Value {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 5);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\ncheckpoint_every = 1\nthreads = 1\n\
-         [train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
+    let cfg = checkpointed_run_config(tmp.path());
     let out = tmp.path().join("chaos");
     let seconds = env_or("FOUNDOBJ_CHAOS_SECONDS", "180");
     let seed = env_or("FOUNDOBJ_CHAOS_SEED", "1");

@@ -8,10 +8,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 mod common;
-use common::{json, s, tiny_dataset};
-
-const CONFIG: &str = "[train]\nscenes_per_batch = 2\ncheckpoint_every = 1\nthreads = 1\n\
-                      [train.rollout]\ntrajectories = 12\nmin_kept = 4\n";
+use common::{checkpointed_run_config, json, s, tiny_dataset};
 
 fn train(ds: &Path, run: &Path, cfg: &Path, failpoints: Option<&str>, resume: bool) -> Output {
     let mut c = Command::new(common::bin("foundobj"));
@@ -95,8 +92,7 @@ fn recover(ds: &Path, run: &Path, cfg: &Path) {
 fn a_kill_inside_a_checkpoint_leaves_the_previous_one() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
+    let cfg = checkpointed_run_config(tmp.path());
     let run = tmp.path().join("run");
     let out = train(
         &ds,
@@ -125,8 +121,7 @@ fn a_kill_inside_a_checkpoint_leaves_the_previous_one() {
 fn a_kill_inside_any_atomic_write_leaves_loadable_state() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(&cfg, CONFIG).unwrap();
+    let cfg = checkpointed_run_config(tmp.path());
     // The 1st write is config.toml; later ones are the store, checkpoint states, NCut masks.
     for skip in [0, 3, 9] {
         let run = tmp.path().join(format!("run{skip}"));

@@ -14,7 +14,7 @@ use nix::unistd::Pid;
 use serde_json::Value;
 
 mod common;
-use common::{json, s, tiny_dataset, train};
+use common::{checkpointed_run_config, json, s, tiny_dataset, train};
 
 fn signal(pid: u64, sig: Signal) {
     let _ = kill(Pid::from_raw(pid as i32), sig);
@@ -24,13 +24,7 @@ fn signal(pid: u64, sig: Signal) {
 fn the_run_survives_killed_and_stopped_processes() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = tmp.path().join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\ncheckpoint_every = 1\nthreads = 1\n\
-         [train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
+    let cfg = checkpointed_run_config(tmp.path());
     let run = tmp.path().join("run");
     let iterations = 9u64;
     let child = train(&ds, &run, &cfg)

@@ -14,10 +14,11 @@
 //! Restarts follow a budget, like a crash-loop back-off: a process restarted more than
 //! `--max-restarts` times within `--restart-window-min` minutes stops the run with the last
 //! lines of its log, and restarts after the first in a window wait 1, 2, 4, … s (at most
-//! 30 s). `FAILPOINTS` (fault injection, the `fail` crate) reaches each child's first start
-//! only, so that a fail point that kills a process does not kill its restart too; and
-//! `FOUNDOBJ_FAILPOINTS_<NAME>` (`LEARNER`, `REWARD_SERVER`, `REWARD_SERVER_1`, `ACTOR_0`, …)
-//! arms fail points for the first start of that child alone (`foundobj bench chaos`). A learner that exits with [`EXIT_RUN_FAILED`] (a task failed the same way twice:
+//! 30 s). Fault injection (the `fail` crate): `FAILPOINTS` reaches every child at every start
+//! (a process that crashes at every start); `FOUNDOBJ_FAILPOINTS_<NAME>` (`LEARNER`,
+//! `REWARD_SERVER`, `REWARD_SERVER_1`, `ACTOR_0`, …) arms fail points for the first start of
+//! that child alone, so that the fault it injects does not recur in its restart (`foundobj
+//! bench chaos`). A learner that exits with [`EXIT_RUN_FAILED`] (a task failed the same way twice:
 //! retrying cannot fix it) stops the run at once with its reason.
 
 use std::collections::VecDeque;
@@ -161,10 +162,9 @@ impl Proc {
         if std::env::var_os(policy).is_none() {
             command.env(policy, value);
         }
-        if self.restarts > 0 {
-            command.env_remove("FAILPOINTS");
-        } else if let Some(spec) =
-            std::env::var_os(foundobj_process::child_failpoints_variable(&self.name))
+        if self.restarts == 0
+            && let Some(spec) =
+                std::env::var_os(foundobj_process::child_failpoints_variable(&self.name))
         {
             command.env("FAILPOINTS", spec);
         }
