@@ -31,7 +31,7 @@ fn env_or(name: &str, default: &str) -> String {
 fn chaos(flags: &[&str]) -> Value {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 5);
-    let cfg = checkpointed_run_config(tmp.path());
+    let cfg = checkpointed_run_config(tmp.path(), 1);
     let out = tmp.path().join("chaos");
     let seconds = env_or("FOUNDOBJ_CHAOS_SECONDS", "180");
     let seed = env_or("FOUNDOBJ_CHAOS_SEED", "1");

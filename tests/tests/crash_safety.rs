@@ -92,7 +92,7 @@ fn recover(ds: &Path, run: &Path, cfg: &Path) {
 fn a_kill_inside_a_checkpoint_leaves_the_previous_one() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = checkpointed_run_config(tmp.path());
+    let cfg = checkpointed_run_config(tmp.path(), 1);
     let run = tmp.path().join("run");
     let out = train(
         &ds,
@@ -121,7 +121,7 @@ fn a_kill_inside_a_checkpoint_leaves_the_previous_one() {
 fn a_kill_inside_any_atomic_write_leaves_loadable_state() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = checkpointed_run_config(tmp.path());
+    let cfg = checkpointed_run_config(tmp.path(), 1);
     // The 1st write is config.toml; later ones are the store, checkpoint states, NCut masks.
     for skip in [0, 3, 9] {
         let run = tmp.path().join(format!("run{skip}"));

@@ -12,7 +12,7 @@ use nix::unistd::Pid;
 use serde_json::Value;
 
 mod common;
-use common::{json, s, tiny_dataset, train};
+use common::{checkpointed_run_config, json, s, tiny_dataset, train};
 
 /// `foundobj synth scenes` without semantic features (a scan without images).
 fn featureless_dataset(dir: &Path) -> std::path::PathBuf {
@@ -22,17 +22,6 @@ fn featureless_dataset(dir: &Path) -> std::path::PathBuf {
         &["--scenes", "2", "--seed", "5", "--feature-dim", "0"],
     );
     out
-}
-
-fn quick_config(dir: &Path) -> std::path::PathBuf {
-    let cfg = dir.join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\nscenes_per_batch = 2\ncheckpoint_every = 2\nthreads = 1\n\
-         [train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
-    )
-    .unwrap();
-    cfg
 }
 
 /// A process is gone when it has no /proc entry or is a zombie waiting for its new parent.
@@ -123,7 +112,7 @@ fn a_featureless_dataset_trains_with_the_geometric_rule_when_none_was_asked_for(
     let tmp = tempfile::tempdir().unwrap();
     let ds = featureless_dataset(tmp.path());
     let run = tmp.path().join("run");
-    let out = train(&ds, &run, &quick_config(tmp.path()))
+    let out = train(&ds, &run, &checkpointed_run_config(tmp.path(), 2))
         .args(["--single-process", "--iterations", "1"])
         .output()
         .unwrap();
@@ -160,7 +149,13 @@ fn a_task_every_actor_fails_for_good_ends_the_supervised_run_with_its_reason() {
         ),
     ] {
         let run = tmp.path().join(failpoint.split('=').next().unwrap());
-        supervised_run_fails(&ds, &run, &quick_config(tmp.path()), failpoint, reason);
+        supervised_run_fails(
+            &ds,
+            &run,
+            &checkpointed_run_config(tmp.path(), 2),
+            failpoint,
+            reason,
+        );
     }
 }
 
@@ -243,7 +238,7 @@ fn a_reward_server_refusal_ends_the_run_with_the_servers_message() {
     ));
     let reward_addr = first_line(&mut reward.0);
     std::fs::create_dir_all(&run).unwrap();
-    let cfg = quick_config(tmp.path());
+    let cfg = checkpointed_run_config(tmp.path(), 2);
     let mut learner = spawn(
         common::bin("learner"),
         &[
@@ -299,7 +294,7 @@ fn a_process_that_crashes_at_every_start_ends_the_run_after_its_restart_budget()
     let ds = tiny_dataset(tmp.path(), 2, 6);
     let run = tmp.path().join("run");
     let start = Instant::now();
-    let out = train(&ds, &run, &quick_config(tmp.path()))
+    let out = train(&ds, &run, &checkpointed_run_config(tmp.path(), 2))
         .args(["--actors", "1", "--iterations", "2"])
         .args(["--max-restarts", "2", "--restart-window-min", "5"])
         .env("FAILPOINTS", "actor-start=panic(crashing at start)")
@@ -330,7 +325,7 @@ fn a_process_that_crashes_at_every_start_ends_the_run_after_its_restart_budget()
 fn busy_run(dir: &Path) -> (Child, std::path::PathBuf, Vec<i32>) {
     let ds = tiny_dataset(dir, 2, 7);
     let run = dir.join("run");
-    let mut child = train(&ds, &run, &quick_config(dir))
+    let mut child = train(&ds, &run, &checkpointed_run_config(dir, 2))
         .args(["--actors", "2", "--iterations", "1000"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())

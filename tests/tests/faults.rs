@@ -24,7 +24,7 @@ fn signal(pid: u64, sig: Signal) {
 fn the_run_survives_killed_and_stopped_processes() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = tiny_dataset(tmp.path(), 2, 3);
-    let cfg = checkpointed_run_config(tmp.path());
+    let cfg = checkpointed_run_config(tmp.path(), 1);
     let run = tmp.path().join("run");
     let iterations = 9u64;
     let child = train(&ds, &run, &cfg)

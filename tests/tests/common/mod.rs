@@ -55,14 +55,16 @@ pub fn small_run_config(dir: &Path) -> PathBuf {
     cfg
 }
 
-/// Writes `DIR/cfg.toml`: [`small_run_config`]'s run with a checkpoint after every
-/// iteration (what the fault suites kill between), and returns its path.
-pub fn checkpointed_run_config(dir: &Path) -> PathBuf {
+/// Writes `DIR/cfg.toml`: [`small_run_config`]'s run with a checkpoint every `every`
+/// iterations (what the fault suites kill between), and returns its path.
+pub fn checkpointed_run_config(dir: &Path, every: u64) -> PathBuf {
     let cfg = dir.join("cfg.toml");
     std::fs::write(
         &cfg,
-        "[train]\nscenes_per_batch = 2\ncheckpoint_every = 1\nthreads = 1\n\
-         [train.rollout]\ntrajectories = 12\nmin_kept = 4\n",
+        format!(
+            "[train]\nscenes_per_batch = 2\ncheckpoint_every = {every}\nthreads = 1\n\
+             [train.rollout]\ntrajectories = 12\nmin_kept = 4\n"
+        ),
     )
     .unwrap();
     cfg
