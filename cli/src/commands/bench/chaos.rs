@@ -259,8 +259,10 @@ fn start_train(
         .args(["--reward-servers", &args.reward_servers.to_string()])
         .args(["--transport", args.transport.as_str()])
         .args(["--task-deadline-s", &args.task_deadline_s.to_string()])
-        // Chaos restarts far more often than a crash-looping process would.
-        .args(["--max-restarts", "100000"])
+        // Chaos restarts far more often than a crash-looping process would; the back-off
+        // (1, 2, 4 … 30 s between restarts within the window) is for crash loops, not for
+        // injected faults, so the window is short.
+        .args(["--max-restarts", "100000", "--restart-window-min", "0.5"])
         .env_remove("FAILPOINTS");
     if let Some(c) = args.cores {
         command.args(["--cores", &c.to_string()]);
