@@ -237,8 +237,10 @@ impl Schedule {
     }
 }
 
-/// `foundobj train` of one run, started; its output goes to `dir/name.log`.
+/// `foundobj train` of one run (`exe` is this `foundobj`), started; its output goes to
+/// `dir/name.log`.
 fn start_train(
+    exe: &Path,
     args: &ChaosArgs,
     dataset: &Path,
     config: &Path,
@@ -247,7 +249,6 @@ fn start_train(
 ) -> anyhow::Result<Child> {
     let _ = std::fs::remove_dir_all(run);
     let log = run.with_extension("log");
-    let exe = std::env::current_exe().context("locating the foundobj binary")?;
     let mut command = Command::new(exe);
     command
         .args(["train", "--dataset", &dataset.to_string_lossy()])
@@ -688,6 +689,9 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     if !positive(args.seconds) || !positive(args.mean_gap_s) {
         bail!("--seconds and --mean-gap-s must be positive numbers of seconds");
     }
+    // Resolved once: a rebuild during a long benchmark replaces the file, and this process's
+    // own path then reads as "… (deleted)".
+    let exe = std::env::current_exe().context("locating the foundobj binary")?;
     let dataset = super::rollout::resolve_dataset(args.dataset.as_deref())?;
     let tmp = std::env::temp_dir().join(format!("foundobj-bench-chaos-{}", std::process::id()));
     let dir = args.out.clone().unwrap_or_else(|| tmp.clone());
@@ -714,7 +718,8 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     let reference = dir.join("reference");
     let mut shm_before = shm_entries();
     let started = Instant::now();
-    let reference_child = start_train(&args, &dataset, &config, &reference, &BTreeMap::new())?;
+    let reference_child =
+        start_train(&exe, &args, &dataset, &config, &reference, &BTreeMap::new())?;
     let (mut reference_child, mut reference_wall_s) = if args.parallel_reference {
         (Some(reference_child), None)
     } else {
@@ -727,7 +732,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
 
     let chaos = dir.join("chaos");
     let started = Instant::now();
-    let mut child = start_train(&args, &dataset, &config, &chaos, &schedule.failpoints)?;
+    let mut child = start_train(&exe, &args, &dataset, &config, &chaos, &schedule.failpoints)?;
     // Long enough for the faults' downtime and the restarts' back-off, short enough that a
     // run that cannot recover fails the check instead of hanging it.
     let timeout = Duration::from_secs_f64(
