@@ -736,7 +736,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     // Long enough for the faults' downtime and the restarts' back-off, short enough that a
     // run that cannot recover fails the check instead of hanging it.
     let timeout = Duration::from_secs_f64(
-        args.seconds + 120.0 + reference_wall_s.map_or(600.0, |w| 10.0 * w),
+        args.seconds + 120.0 + reference_wall_s.map_or(3.0 * args.seconds + 600.0, |w| 10.0 * w),
     );
     let driven = drive(&schedule, &mut child, &chaos, timeout);
     if driven.is_err() {
