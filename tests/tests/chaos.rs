@@ -106,7 +106,7 @@ fn assert_every_kind_was_hit(report: &Value) {
 fn one_actor_under_chaos_ends_exactly_as_without_faults() {
     let report = chaos(&[
         "--iterations",
-        "60",
+        "150",
         "--actors",
         "1",
         "--transport",
@@ -130,7 +130,7 @@ fn one_actor_under_chaos_ends_exactly_as_without_faults() {
 fn two_actors_and_two_reward_servers_keep_the_invariants() {
     let report = chaos(&[
         "--iterations",
-        "60",
+        "150",
         "--actors",
         "2",
         "--reward-servers",
