@@ -196,44 +196,6 @@ impl AdamW {
         self.step
     }
 
-    /// Zeroes every gradient.
-    pub fn zero_grad(&self) {
-        zero_gradients(&self.vars);
-    }
-
-    /// One step on the current gradients, clipped to a global norm of `clip_norm` when given;
-    /// returns the gradients' norm before clipping.
-    pub fn step(&mut self, clip_norm: Option<f64>) -> f64 {
-        let gradients = Gradients::of(&self.vars, clip_norm);
-        self.step += 1;
-        let AdamWParams {
-            lr,
-            beta1: b1,
-            beta2: b2,
-            eps,
-            weight_decay,
-        } = self.params;
-        let t = self.step.min(i32::MAX as u64) as i32;
-        let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
-        tch::no_grad(|| {
-            for (i, grad) in gradients.grads.iter().enumerate() {
-                let Some(grad) = grad else { continue };
-                let g = grad * gradients.clip;
-                let m = &mut self.m[i];
-                let v = &mut self.v[i];
-                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
-                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
-                let update = (&*m / c1) / ((&*v / c2).sqrt() + eps);
-                let mut p = self.vars[i].shallow_clone();
-                if weight_decay > 0.0 {
-                    let _ = p.g_mul_scalar_(1.0 - lr * weight_decay);
-                }
-                let _ = p.g_sub_(&(update * lr));
-            }
-        });
-        gradients.norm
-    }
-
     /// The moments (`m.NAME`, `v.NAME`) and the step count (`step`) as named tensors.
     pub fn state(&self) -> Vec<(String, Tensor)> {
         let mut named = Vec::with_capacity(2 * self.names.len() + 1);
@@ -292,11 +254,38 @@ impl AdamW {
 
 impl Optimiser for AdamW {
     fn zero_grad(&self) {
-        AdamW::zero_grad(self);
+        zero_gradients(&self.vars);
     }
 
     fn step(&mut self, clip_norm: Option<f64>) -> f64 {
-        AdamW::step(self, clip_norm)
+        let gradients = Gradients::of(&self.vars, clip_norm);
+        self.step += 1;
+        let AdamWParams {
+            lr,
+            beta1: b1,
+            beta2: b2,
+            eps,
+            weight_decay,
+        } = self.params;
+        let t = self.step.min(i32::MAX as u64) as i32;
+        let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+        tch::no_grad(|| {
+            for (i, grad) in gradients.grads.iter().enumerate() {
+                let Some(grad) = grad else { continue };
+                let g = grad * gradients.clip;
+                let m = &mut self.m[i];
+                let v = &mut self.v[i];
+                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
+                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
+                let update = (&*m / c1) / ((&*v / c2).sqrt() + eps);
+                let mut p = self.vars[i].shallow_clone();
+                if weight_decay > 0.0 {
+                    let _ = p.g_mul_scalar_(1.0 - lr * weight_decay);
+                }
+                let _ = p.g_sub_(&(update * lr));
+            }
+        });
+        gradients.norm
     }
 }
 

@@ -13,7 +13,7 @@ use tch::{Device, Kind, Tensor};
 use super::augment::{AugmentParams, augment};
 use super::verify::cell;
 use super::{CenterField, CenterFieldError, Result};
-use crate::optim::{AdamW, AdamWParams};
+use crate::optim::{AdamW, AdamWParams, Optimiser};
 
 /// Optimisation settings; defaults are the reference's except the batch size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
